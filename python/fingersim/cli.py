@@ -1,0 +1,137 @@
+"""The ``fingersim`` command line: argument parsing and messages only."""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+import time
+from pathlib import Path
+
+__all__ = ["main", "UserError", "STUDIES", "repo_root"]
+
+STUDIES = ("linkage_kinematics",)
+
+
+class UserError(Exception):
+    """A mistake of the user (unknown name, missing file): one line, exit status 2."""
+
+
+def repo_root():
+    """The source tree (fingersim is installed editable from it)."""
+    return Path(__file__).resolve().parents[2]
+
+
+def _progress(msg):
+    print(msg, file=sys.stderr, flush=True)
+
+
+def cmd_build(args):
+    from .export.fmu.builder import build_fmu
+    from .export.fmu.docs import interface_markdown
+    from .models import MODELS
+    names = args.model or list(MODELS)
+    unknown = [n for n in names if n not in MODELS]
+    if unknown:
+        raise UserError(f"unknown model {unknown[0]!r}; known: {', '.join(MODELS)}")
+    out = Path(args.out)
+    built = []
+    for name in names:
+        model = MODELS[name]()
+        for v in args.fmi:
+            t0 = time.time()
+            path = build_fmu(model, v, out / f"fmi{v}" / f"{name}.fmu")
+            _progress(f"built {path} ({time.time() - t0:.1f} s)")
+        built.append(model)
+    if not args.model:
+        (out / "README.md").write_text(interface_markdown(built))
+    return 0
+
+
+def cmd_validate(args):
+    from fmpy.validation import validate_fmu
+    fmus = sorted(Path(args.dir).glob("fmi*/*.fmu"))
+    if not fmus:
+        raise UserError(f"no FMUs under {args.dir}/fmi2 or {args.dir}/fmi3: run `fingersim build` first")
+    bad = 0
+    for f in fmus:
+        problems = validate_fmu(str(f))
+        print(f"{f}: {'OK' if not problems else str(len(problems)) + ' problem(s)'}")
+        for p in problems:
+            print(f"  {p}")
+        bad += bool(problems)
+    return 1 if bad else 0
+
+
+def _load_study(name):
+    path = repo_root() / "studies" / f"{name}.py"
+    if name not in STUDIES or not path.is_file():
+        raise UserError(f"unknown study {name!r}; known: {', '.join(STUDIES)}, all")
+    spec = importlib.util.spec_from_file_location(f"fingersim_study_{name}", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def cmd_study(args):
+    names = list(STUDIES) if args.name == "all" else [args.name]
+    mods = [_load_study(n) for n in names]   # check every name before running any
+    for name, mod in zip(names, mods):
+        out = Path(args.results) / name
+        t0 = time.time()
+        _progress(f"study {name} ...")
+        mod.main(out, fmu_dir=Path(args.fmu_dir))
+        _progress(f"study {name}: wrote {out}/report.md ({time.time() - t0:.1f} s)")
+    return 0
+
+
+def cmd_all(args):
+    cmd_build(argparse.Namespace(model=None, fmi=[2, 3], out=args.fmu_dir))
+    rc = cmd_validate(argparse.Namespace(dir=args.fmu_dir))
+    if rc:
+        raise UserError("FMU validation reported problems (see above)")
+    return cmd_study(argparse.Namespace(name="all", results=args.results, fmu_dir=args.fmu_dir))
+
+
+def parser():
+    p = argparse.ArgumentParser(prog="fingersim", description=__doc__.splitlines()[0] if __doc__ else None)
+    sub = p.add_subparsers(dest="command", required=True)
+    b = sub.add_parser("build", help="build FMUs (FMI 2 and 3) of every model into fmu/")
+    b.add_argument("--model", action="append", help="only this model (repeatable)")
+    b.add_argument("--fmi", type=int, action="append", choices=(2, 3), help="FMI version (default both)")
+    b.add_argument("--out", default="fmu", help="output folder (default fmu)")
+    v = sub.add_parser("validate", help="validate every built FMU with fmpy")
+    v.add_argument("--dir", default="fmu")
+    s = sub.add_parser("study", help="run a study (or all) into results/NAME/")
+    s.add_argument("name", help=f"one of {', '.join(STUDIES)}, all")
+    s.add_argument("--results", default="results")
+    s.add_argument("--fmu-dir", default="fmu")
+    a = sub.add_parser("all", help="build, validate and run every study (what `make demo` runs)")
+    a.add_argument("--results", default="results")
+    a.add_argument("--fmu-dir", default="fmu")
+    return p
+
+
+def main(argv=None):
+    args = parser().parse_args(argv)
+    if getattr(args, "fmi", 1) is None:
+        args.fmi = [2, 3]
+    handlers = {"build": cmd_build, "validate": cmd_validate, "study": cmd_study, "all": cmd_all}
+    from .export.fmu.builder import BuildError
+    from .model import ModelDefinitionError
+    from .simulate import SimulationError
+    try:
+        return handlers[args.command](args)
+    except UserError as e:
+        print(f"fingersim: error: {e}", file=sys.stderr)
+        return 2
+    except (BuildError, ModelDefinitionError, SimulationError, FileNotFoundError) as e:
+        print(f"fingersim: error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("fingersim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,98 @@
+/*
+ * fm_model.h -- the contract between the generic fingersim FMI runtime and
+ * the per-model code that the exporter generates.
+ *
+ * The runtime (fm_runtime.c, fmi2.c, fmi3.c) is written by hand once, for all
+ * models. Every model-specific fact reaches it through one constant table of
+ * type fm_model, named FM_MODEL, which the generated file <Model>_model.c
+ * defines together with the CasADi-generated kernels it points at.
+ *
+ * Conventions
+ *  - All numeric vectors are dense double arrays.
+ *  - t: time; x: continuous states (nx); u: inputs (nu); p: parameters (np);
+ *    z: implicit unknowns (nz), defined by 0 = resid(t, x, u, p, z);
+ *    xdot: state derivatives (nx); y: outputs (ny).
+ *  - Every kernel has the CasADi calling convention
+ *        int k(const double **arg, double **res, long long *iw, double *w, int mem)
+ *    and its work-size query
+ *        int k_work(long long *sz_arg, long long *sz_res, long long *sz_iw, long long *sz_w).
+ *    A kernel returns 0 on success. Kernels are thread-safe and reentrant
+ *    given separate work arrays (mem is always 0).
+ *  - A kernel pointer is NULL where the model has nothing to compute
+ *    (e.g. solve/resid when nz == 0, asserts when na == 0).
+ */
+#ifndef FM_MODEL_H
+#define FM_MODEL_H
+
+typedef int (*fm_eval_t)(const double **arg, double **res, long long *iw, double *w, int mem);
+typedef int (*fm_work_t)(long long *sz_arg, long long *sz_res, long long *sz_iw, long long *sz_w);
+
+typedef struct {
+    fm_eval_t eval;   /* NULL: not present */
+    fm_work_t work;
+} fm_kernel;
+
+/* What a variable is, from the runtime's point of view. */
+typedef enum {
+    FM_TIME = 0,      /* the independent variable (value reference 0) */
+    FM_STATE,         /* x[index]; may also be an FMI output (see xml) */
+    FM_DERIVATIVE,    /* xdot[index] = der(x[index]) */
+    FM_INPUT,         /* u[index] */
+    FM_PARAMETER,     /* p[index] */
+    FM_OUTPUT,        /* y[index] */
+    FM_SOLVER         /* solver setting s[index] (runtime-owned parameter) */
+} fm_kind;
+
+/* Index into fm_model.solver_start / instance solver settings. */
+enum {
+    FM_SOLVER_RTOL = 0,   /* relative tolerance of the co-simulation integrator */
+    FM_SOLVER_COUNT
+};
+
+typedef struct {
+    const char *name;      /* FMI variable name */
+    unsigned int vr;       /* value reference; FMI 2 and FMI 3 use the same one */
+    fm_kind kind;
+    int index;             /* index into the vector named by kind */
+    int tunable;           /* parameters only: 1 if it may change after initialization */
+    double start;          /* start value (states: see the start kernel instead) */
+    int has_min, has_max;
+    double min, max;       /* inclusive bounds; checked by fmiSet* and after evaluation */
+} fm_variable;
+
+typedef struct {
+    const char *name;              /* model identifier */
+    const char *token;             /* FMI 2 guid / FMI 3 instantiationToken */
+    int nx, nu, np, ny, nz, na;    /* sizes; na = number of assertions */
+    int nvars;
+    const fm_variable *vars;       /* sorted by value reference, vars[0] is time */
+
+    const double *z_guess;         /* nz: initial guess of the implicit unknowns */
+    const double *z_nominal;       /* nz: scale of each z for the convergence test */
+    const double *x_nominal;       /* nx: nominal values of the states */
+    const char *const *resid_names;      /* nz: what each residual means, for messages */
+    const char *const *assert_messages;  /* na: message when assertion k fails */
+    double resid_tol;              /* |r_k| <= resid_tol * (1 + |scale|) means solved */
+
+    /* Kernels. Argument lists (arg[]) and result lists (res[]):
+     *   start  (t, x, u, p, z)               -> (x0)          states at initialization
+     *   solve  (t, x, u, p, zguess)          -> (z)           Newton on resid from zguess
+     *   resid  (t, x, u, p, z)               -> (r)           nz residuals
+     *   ode    (t, x, u, p, z)               -> (xdot)
+     *   out    (t, x, u, p, z)               -> (y)
+     *   asserts(t, x, u, p, z)               -> (a)           a[k] > 0 means assertion k holds
+     *   fwd    (t, x, u, p, z, dx, du, dp)   -> (dxdot, dy)   forward directional derivative
+     *                                         of (xdot, y) along (dx, du, dp), z eliminated
+     *                                         by the implicit function theorem
+     *   adj    (t, x, u, p, z, bxdot, by)    -> (bx, bu, bp)  the transpose of fwd
+     */
+    fm_kernel start, solve, resid, ode, out, asserts, fwd, adj;
+
+    const double *solver_start;    /* FM_SOLVER_COUNT default solver settings */
+
+    double default_start_time, default_stop_time, default_step;
+} fm_model;
+
+extern const fm_model FM_MODEL;
+
+#endif /* FM_MODEL_H */

@@ -1,0 +1,139 @@
+"""The FMI variable table of a model: value references, causality, initial.
+
+One table serves the FMI 2 and FMI 3 modelDescription.xml writers and the
+generated C table of the runtime, so the three cannot disagree.
+
+Value references: 0 is time; then the states, their derivatives, the
+inputs, the parameters, the outputs and the runtime's solver settings, in
+the order of the model definition.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["FmiVariable", "fmi_variables", "SOLVER_SETTINGS", "dependencies"]
+
+#: runtime-owned parameters appended to every model with states:
+#: (name, index in the runtime's solver array, start, description)
+SOLVER_SETTINGS = (
+    ("cs_rtol", 0, 1e-10,
+     "relative tolerance of the co-simulation integrator (embedded Runge-Kutta "
+     "Dormand-Prince 5(4) with error control); absolute tolerance is cs_rtol times each state's nominal"),
+)
+
+
+@dataclass
+class FmiVariable:
+    name: str
+    vr: int
+    kind: str            # time, state, derivative, input, parameter, output, solver
+    index: int           # index into the runtime vector of that kind
+    causality: str
+    variability: str
+    initial: str | None
+    start: float | None
+    unit: str | None
+    display_unit: str | None
+    min: float | None
+    max: float | None
+    nominal: float | None
+    description: str
+    derivative_of: int | None = None   # vr of the state (derivatives only)
+    tunable: bool = False
+
+
+def fmi_variables(model):
+    """Build the list of :class:`FmiVariable` of ``model`` (sorted by value reference)."""
+    out = [FmiVariable("time", 0, "time", 0, "independent", "continuous", None, None, "s",
+                       None, None, None, None, "simulation time")]
+    vr = 1
+
+    def add(**kw):
+        nonlocal vr
+        out.append(FmiVariable(vr=vr, **kw))
+        vr += 1
+        return vr - 1
+
+    state_vr = []
+    for i, v in enumerate(model.states):
+        state_vr.append(add(name=v.name, kind="state", index=i,
+                            causality="output" if v.output else "local", variability="continuous",
+                            initial="calculated", start=None, unit=v.unit, display_unit=v.display_unit,
+                            min=v.min, max=v.max, nominal=v.nominal, description=v.description))
+    from ...units import DISPLAY_UNITS  # noqa: F401  (units validated in the model)
+    for i, v in enumerate(model.states):
+        dunit = _der_unit(v.unit)
+        add(name=f"der({v.name})", kind="derivative", index=i, causality="local",
+            variability="continuous", initial="calculated", start=None, unit=dunit,
+            display_unit=None, min=None, max=None, nominal=None,
+            description=f"time derivative of {v.name}", derivative_of=state_vr[i])
+    for i, v in enumerate(model.inputs):
+        add(name=v.name, kind="input", index=i, causality="input", variability="continuous",
+            initial=None, start=v.start, unit=v.unit, display_unit=v.display_unit, min=v.min,
+            max=v.max, nominal=None, description=v.description)
+    for i, v in enumerate(model.parameters):
+        add(name=v.name, kind="parameter", index=i, causality="parameter",
+            variability="tunable" if v.tunable else "fixed", initial="exact", start=v.start,
+            unit=v.unit, display_unit=v.display_unit, min=v.min, max=v.max, nominal=None,
+            description=v.description, tunable=v.tunable)
+    for i, v in enumerate(model.outputs):
+        add(name=v.name, kind="output", index=i, causality="output", variability="continuous",
+            initial="calculated", start=None, unit=v.unit, display_unit=v.display_unit,
+            min=v.min, max=v.max, nominal=None, description=v.description)
+    if model.states:
+        for name, idx, start, desc in SOLVER_SETTINGS:
+            add(name=name, kind="solver", index=idx, causality="parameter", variability="tunable",
+                initial="exact", start=start, unit="1", display_unit=None, min=None, max=None,
+                nominal=None, description=desc, tunable=True)
+    return out
+
+
+_DER_UNITS = {"rad": "rad/s", "rad/s": "rad/s2", "m": "m/s", "m/s": "m/s2", "A": None, "1": "1/s"}
+
+
+def _der_unit(unit):
+    return _DER_UNITS.get(unit)
+
+
+def dependencies(model):
+    """Structural dependencies of the unknowns, from CasADi sparsity.
+
+    The forward directional derivative of ``(xdot, y)`` (z eliminated by the
+    implicit function theorem) is linear in the seeds; the sparsity of its
+    Jacobian with respect to the seeds is the structural dependency.
+
+    Returns
+    -------
+    dict of lists (one entry per unknown, each a list of known names):
+      ``'xdot'``, ``'y'``: knowns are the states and inputs (continuous time);
+      ``'init_x'``, ``'init_xdot'``, ``'init_y'``: knowns are the inputs and
+      parameters (initialization, where the states follow from the parameters).
+    """
+    from .kernels import symbolic_system
+    s = symbolic_system(model)
+    unknowns = ca.vertcat(s["dxdot"], s["dy"])
+    nxd, ny, nx = s["dxdot"].numel(), s["dy"].numel(), s["x0"].numel()
+    names_xu = [v.name for v in model.states] + [v.name for v in model.inputs]
+    names_up = [v.name for v in model.inputs] + [v.name for v in model.parameters]
+
+    def rows(expr, seeds, names):
+        if expr.numel() == 0:
+            return []
+        if seeds.numel() == 0:
+            return [[] for _ in range(expr.numel())]
+        dense = np.array(ca.DM(ca.jacobian(expr, seeds).sparsity(), 1)).astype(bool)
+        return [[names[j] for j in np.nonzero(dense[i])[0]] for i in range(expr.numel())]
+
+    cont = ca.substitute(unknowns, s["dp"], ca.DM.zeros(s["dp"].shape))
+    dep = rows(cont, ca.vertcat(s["dx"], s["du"]), names_xu)
+    # initialization: x = x0(p), so dx = (dx0/dp) dp
+    dx0 = ca.jtimes(s["x0"], s["p"], s["dp"]) if nx else ca.SX(0, 1)
+    init = ca.substitute(unknowns, s["dx"], dx0) if nx else unknowns
+    init_dep = rows(init, ca.vertcat(s["du"], s["dp"]), names_up)
+    init_x = rows(dx0, ca.vertcat(s["du"], s["dp"]), names_up)
+    return {"xdot": dep[:nxd], "y": dep[nxd:], "init_x": init_x,
+            "init_xdot": init_dep[:nxd], "init_y": init_dep[nxd:nxd + ny]}

@@ -1,0 +1,397 @@
+"""The model definition: the one source of truth of every fingersim model.
+
+A :class:`Model` holds
+
+* variables with full metadata (name, causality, variability, unit,
+  display unit, start, min, max, description), and
+* CasADi expressions over the symbols of those variables:
+
+  - explicit states ``der(x) = f(t, x, u, p, z, v)``,
+  - outputs ``y = g(t, x, u, p, z, v)``,
+  - implicit unknowns ``z`` defined by residuals ``0 = r(t, x, u, p, z)``
+    with a warm-startable initial guess (solved by Newton's method),
+  - linear unknowns ``v`` defined by linear systems ``A v = b`` whose
+    coefficients may depend on everything above (and on earlier linear
+    unknowns); they are kept as linear systems so that every exporter can
+    write them as what they are (a factorised solve in C, a linear equation
+    system in Modelica),
+  - assertions: conditions that must hold, each with a message.
+
+Everything else of the project (C kernels, modelDescription.xml, Modelica
+text, documentation, linearisation) is generated from this structure; the
+model modules under :mod:`fingersim.models` build it and contain physics
+only.
+"""
+
+from __future__ import annotations
+
+import keyword
+import math
+import re
+from dataclasses import dataclass, field
+
+import casadi as ca
+
+from .units import check_unit, check_display_unit
+
+__all__ = ["Variable", "Model", "ModelDefinitionError"]
+
+_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+class ModelDefinitionError(ValueError):
+    """A model definition is inconsistent (bad name, unit, size, missing equation)."""
+
+
+@dataclass
+class Variable:
+    """One scalar variable of a model.
+
+    Parameters
+    ----------
+    name : str
+        Identifier, unique in the model.
+    kind : str
+        Role in the equations: ``'parameter'``, ``'input'``, ``'state'``,
+        ``'output'``, ``'implicit'`` (z) or ``'linear'`` (v).
+    unit : str
+        SI unit in Modelica syntax (``'m'``, ``'rad/s'``, ``'N.m'``).
+    description : str
+        One line saying what the variable is.
+    start : float, optional
+        Start value (parameters, inputs), initial guess (implicit unknowns).
+    display_unit : str, optional
+        Unit a tool should show (``'mm'``, ``'deg'``).
+    min, max : float, optional
+        Inclusive bounds.
+    tunable : bool
+        Parameters only: may change during a simulation.
+    output : bool
+        States only: also exposed as an FMI/Modelica output.
+    nominal : float
+        Typical magnitude (scaling of tolerances).
+    """
+
+    name: str
+    kind: str
+    unit: str
+    description: str
+    start: float | None = None
+    display_unit: str | None = None
+    min: float | None = None
+    max: float | None = None
+    tunable: bool = False
+    output: bool = False
+    nominal: float = 1.0
+    sym: ca.SX | None = field(default=None, repr=False)
+
+
+@dataclass
+class LinearSystem:
+    """Linear unknowns ``v`` defined by ``A v = b`` (A square, regular)."""
+
+    names: list
+    A: ca.SX
+    b: ca.SX
+    description: str
+
+
+@dataclass
+class Assertion:
+    """A condition (CasADi boolean expression) that must hold, and its message."""
+
+    condition: ca.SX
+    message: str
+
+
+class Model:
+    """A model definition (variables plus CasADi equations).
+
+    Parameters
+    ----------
+    name : str
+        Model identifier (also the FMU's model identifier).
+    description : str
+        One sentence for documentation and the FMU.
+    start_time, stop_time, step_size : float
+        The default experiment.
+    documentation : str
+        Longer text (Markdown-ish plain text) for the FMU documentation and
+        the Modelica ``Documentation`` annotation.
+
+    Examples
+    --------
+    >>> m = Model('Decay', 'exponential decay')
+    >>> k = m.add_parameter('k', 2.0, '1/s', 'rate constant', min=0.0)
+    >>> x = m.add_state('x', 1.0, '1', 'the decaying quantity', output=True)
+    >>> m.set_derivative('x', -k * x)
+    >>> m.validate()
+    """
+
+    def __init__(self, name, description, start_time=0.0, stop_time=1.0,
+                 step_size=1e-3, documentation="", version="0.1.0"):
+        if not _IDENT.match(name):
+            raise ModelDefinitionError(f"model name {name!r} is not an identifier")
+        self.name = name
+        self.description = description
+        self.documentation = documentation
+        self.version = version
+        self.start_time = float(start_time)
+        self.stop_time = float(stop_time)
+        self.step_size = float(step_size)
+        self.t = ca.SX.sym("time")
+        self.variables: list[Variable] = []
+        self._by_name: dict[str, Variable] = {}
+        self._der: dict[str, ca.SX] = {}
+        self._x0: dict[str, ca.SX] = {}
+        self._outputs: dict[str, ca.SX] = {}
+        self.residuals: list[tuple[ca.SX, str]] = []
+        self.linear_systems: list[LinearSystem] = []
+        self.assertions: list[Assertion] = []
+        self.newton_tolerance = 1e-12
+
+    # ------------------------------------------------------------------ build
+    def _add(self, var: Variable) -> ca.SX:
+        if not _IDENT.match(var.name) or keyword.iskeyword(var.name) or var.name == "time":
+            raise ModelDefinitionError(f"{self.name}: variable name {var.name!r} is not a valid identifier")
+        if var.name in self._by_name:
+            raise ModelDefinitionError(f"{self.name}: variable {var.name!r} is defined twice")
+        check_unit(var.unit)
+        if var.display_unit is not None:
+            check_display_unit(var.unit, var.display_unit)
+        if not var.description:
+            raise ModelDefinitionError(f"{self.name}: variable {var.name!r} has no description")
+        for bound in ("start", "min", "max"):
+            val = getattr(var, bound)
+            if val is not None and not math.isfinite(float(val)):
+                raise ModelDefinitionError(f"{self.name}: {var.name}.{bound} = {val} is not finite")
+        if var.min is not None and var.max is not None and var.min > var.max:
+            raise ModelDefinitionError(f"{self.name}: {var.name} has min {var.min} > max {var.max}")
+        if var.start is not None and var.kind in ("parameter", "input"):
+            if var.min is not None and var.start < var.min or var.max is not None and var.start > var.max:
+                raise ModelDefinitionError(
+                    f"{self.name}: start {var.start} of {var.name} is outside [{var.min}, {var.max}]")
+        var.sym = ca.SX.sym(var.name)
+        self.variables.append(var)
+        self._by_name[var.name] = var
+        return var.sym
+
+    def add_parameter(self, name, start, unit, description, *, display_unit=None,
+                      min=None, max=None, tunable=False):
+        """Declare a parameter and return its symbol."""
+        return self._add(Variable(name, "parameter", unit, description, float(start),
+                                  display_unit, min, max, tunable=tunable))
+
+    def add_input(self, name, start, unit, description, *, display_unit=None, min=None, max=None):
+        """Declare an input and return its symbol."""
+        return self._add(Variable(name, "input", unit, description, float(start),
+                                  display_unit, min, max))
+
+    def add_state(self, name, start, unit, description, *, display_unit=None,
+                  min=None, max=None, output=True, nominal=1.0):
+        """Declare a continuous state; ``start`` is a number or an expression of parameters."""
+        sym = self._add(Variable(name, "state", unit, description, None, display_unit,
+                                 min, max, output=output, nominal=float(nominal)))
+        self._x0[name] = ca.SX(start)
+        return sym
+
+    def set_derivative(self, name, expr):
+        """Define ``der(name) = expr``."""
+        var = self._get(name, "state")
+        if name in self._der:
+            raise ModelDefinitionError(f"{self.name}: der({name}) is defined twice")
+        self._der[var.name] = ca.SX(expr)
+
+    def add_implicit(self, name, guess, unit, description, *, display_unit=None, nominal=1.0):
+        """Declare an implicit unknown z (solved by Newton from ``guess``) and return it."""
+        return self._add(Variable(name, "implicit", unit, description, float(guess),
+                                  display_unit, nominal=float(nominal)))
+
+    def add_residual(self, expr, description):
+        """Add one residual equation ``0 = expr`` of the implicit unknowns."""
+        self.residuals.append((ca.SX(expr), description))
+
+    def add_linear(self, names, A, b, description, *, unit, display_unit=None):
+        """Declare linear unknowns ``v`` (one per name) defined by ``A v = b``.
+
+        Returns the vector of their symbols. ``unit`` is a unit or a list of
+        units, one per name.
+        """
+        A = ca.SX(A)
+        b = ca.SX(b)
+        n = len(names)
+        if A.shape != (n, n) or b.shape != (n, 1):
+            raise ModelDefinitionError(
+                f"{self.name}: linear system {description!r}: A is {A.shape}, b is {b.shape}, "
+                f"expected ({n}, {n}) and ({n}, 1)")
+        units = unit if isinstance(unit, (list, tuple)) else [unit] * n
+        syms = [self._add(Variable(nm, "linear", un, f"{description}: {nm}", None, display_unit))
+                for nm, un in zip(names, units)]
+        self.linear_systems.append(LinearSystem(list(names), A, b, description))
+        return ca.vertcat(*syms)
+
+    def add_output(self, name, expr, unit, description, *, display_unit=None, min=None, max=None):
+        """Declare an output ``name = expr``."""
+        sym = self._add(Variable(name, "output", unit, description, None, display_unit, min, max))
+        self._outputs[name] = ca.SX(expr)
+        return sym
+
+    def add_assertion(self, condition, message):
+        """Require ``condition`` (a CasADi boolean expression) to hold; else fail with message."""
+        self.assertions.append(Assertion(ca.SX(condition), message))
+
+    # ---------------------------------------------------------------- access
+    def _get(self, name, kind=None):
+        try:
+            var = self._by_name[name]
+        except KeyError:
+            raise ModelDefinitionError(f"{self.name}: no variable named {name!r}") from None
+        if kind is not None and var.kind != kind:
+            raise ModelDefinitionError(f"{self.name}: {name!r} is a {var.kind}, not a {kind}")
+        return var
+
+    def variable(self, name):
+        """Return the :class:`Variable` called ``name``."""
+        return self._get(name)
+
+    def of_kind(self, kind):
+        """Variables of one kind, in declaration order."""
+        return [v for v in self.variables if v.kind == kind]
+
+    @property
+    def states(self):
+        return self.of_kind("state")
+
+    @property
+    def inputs(self):
+        return self.of_kind("input")
+
+    @property
+    def parameters(self):
+        return self.of_kind("parameter")
+
+    @property
+    def outputs(self):
+        return self.of_kind("output")
+
+    @property
+    def implicits(self):
+        return self.of_kind("implicit")
+
+    @property
+    def linears(self):
+        return self.of_kind("linear")
+
+    def vec(self, kind):
+        """Column vector of the symbols of one kind."""
+        vs = self.of_kind(kind)
+        return ca.vertcat(*[v.sym for v in vs]) if vs else ca.SX(0, 1)
+
+    def der(self, name):
+        return self._der[name]
+
+    def state_start(self, name):
+        return self._x0[name]
+
+    def output_expr(self, name):
+        return self._outputs[name]
+
+    # ----------------------------------------------------------- expressions
+    def substitute_linear(self, exprs):
+        """Replace every linear unknown in ``exprs`` by its solve ``A \\ b``.
+
+        The linear systems are eliminated in reverse declaration order, so a
+        system may use the unknowns of earlier ones.
+        """
+        out = ca.SX(exprs)
+        for ls in reversed(self.linear_systems):
+            v = ca.vertcat(*[self._by_name[n].sym for n in ls.names])
+            sol = ca.solve(ls.A, ls.b)
+            out = ca.substitute(out, v, sol)
+        return out
+
+    def explicit(self):
+        """Return ``(xdot, y, r)`` with all linear unknowns eliminated.
+
+        Each is a column vector over ``t, x, u, p, z``.
+        """
+        xdot = ca.vertcat(*[self._der[v.name] for v in self.states]) if self.states else ca.SX(0, 1)
+        y = ca.vertcat(*[self._outputs[v.name] for v in self.outputs]) if self.outputs else ca.SX(0, 1)
+        r = ca.vertcat(*[e for e, _ in self.residuals]) if self.residuals else ca.SX(0, 1)
+        both = self.substitute_linear(ca.vertcat(xdot, y))
+        return both[: xdot.shape[0]], both[xdot.shape[0]:], r
+
+    def start_expr(self):
+        """Initial states as an expression of the parameters (column vector)."""
+        return ca.vertcat(*[self._x0[v.name] for v in self.states]) if self.states else ca.SX(0, 1)
+
+    def assertion_expr(self):
+        return ca.vertcat(*[a.condition for a in self.assertions]) if self.assertions else ca.SX(0, 1)
+
+    def functions(self):
+        """CasADi Functions of the model with ``(t, x, u, p, z)`` arguments.
+
+        Returns a dict with ``'ode'``, ``'out'``, ``'resid'``, ``'start'``,
+        ``'asserts'``; each maps ``(t, x, u, p, z)`` to one column vector.
+        """
+        args = [self.t, self.vec("state"), self.vec("input"), self.vec("parameter"), self.vec("implicit")]
+        names = ["t", "x", "u", "p", "z"]
+        xdot, y, r = self.explicit()
+        return {
+            "ode": ca.Function("ode", args, [xdot], names, ["xdot"]),
+            "out": ca.Function("out", args, [y], names, ["y"]),
+            "resid": ca.Function("resid", args, [r], names, ["r"]),
+            "start": ca.Function("start", args, [self.start_expr()], names, ["x0"]),
+            "asserts": ca.Function("asserts", args, [self.assertion_expr()], names, ["a"]),
+        }
+
+    def defaults(self):
+        """Dict of default numeric vectors: ``p`` (parameter starts), ``u`` (input starts), ``z`` (guess)."""
+        return {
+            "p": [v.start for v in self.parameters],
+            "u": [v.start for v in self.inputs],
+            "z": [v.start for v in self.implicits],
+        }
+
+    # ------------------------------------------------------------ validation
+    def validate(self):
+        """Check the definition; raise :class:`ModelDefinitionError` on the first problem."""
+        for v in self.states:
+            if v.name not in self._der:
+                raise ModelDefinitionError(f"{self.name}: state {v.name!r} has no derivative (set_derivative)")
+        nz, nr = len(self.implicits), len(self.residuals)
+        if nz != nr:
+            raise ModelDefinitionError(
+                f"{self.name}: {nz} implicit unknowns but {nr} residual equations")
+        for expr, desc in self.residuals:
+            if expr.shape != (1, 1):
+                raise ModelDefinitionError(f"{self.name}: residual {desc!r} is not scalar")
+        known = {v.name for v in self.variables} | {"time"}
+        lin = {v.name for v in self.linears}
+        xdot, y, r = self.explicit()
+        checks = [("der", xdot), ("outputs", y), ("residuals", r), ("start", self.start_expr()),
+                  ("assertions", self.assertion_expr())]
+        for what, e in checks:
+            names = {s.name() for s in ca.symvar(e)}
+            unknown = names - known
+            if unknown:
+                raise ModelDefinitionError(f"{self.name}: {what} use undeclared symbols {sorted(unknown)}")
+            if names & lin:
+                raise ModelDefinitionError(f"{self.name}: {what} still use linear unknowns {sorted(names & lin)}")
+        x0_syms = {s.name() for s in ca.symvar(self.start_expr())}
+        allowed = {v.name for v in self.parameters}
+        if x0_syms - allowed:
+            raise ModelDefinitionError(
+                f"{self.name}: state start values may use parameters only, not {sorted(x0_syms - allowed)}")
+        z_in_r = {s.name() for s in ca.symvar(r)}
+        for v in self.implicits:
+            if v.name not in z_in_r:
+                raise ModelDefinitionError(f"{self.name}: implicit unknown {v.name!r} appears in no residual")
+        if not (self.stop_time > self.start_time and self.step_size > 0):
+            raise ModelDefinitionError(f"{self.name}: bad default experiment")
+        return self
+
+    def __repr__(self):
+        counts = ", ".join(f"{len(self.of_kind(k))} {k}" for k in
+                           ("parameter", "input", "state", "implicit", "linear", "output"))
+        return f"<Model {self.name}: {counts}>"

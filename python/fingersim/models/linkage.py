@@ -1,0 +1,270 @@
+"""UnderactuatedFinger: the one-DOF prosthetic-finger linkage of Soriano-Heras,
+Rubio and Barber (2024), in natural coordinates.
+
+Mechanism (paper Fig. 5): fixed pivots A and D; crank A-1 of length L1 at
+angle alpha (the only degree of freedom); link D-2 of length L2; rigid
+triangle 1-2-3 (the phalanx, fingertip = point 3) with sides L12, L13, L23.
+
+Natural coordinates q = (X1, Y1, X2, Y2, X3, Y3). The position problem is
+five distance constraints plus one driving constraint,
+
+    (X1-XA) - L1 cos(alpha) = 0   where |sin alpha| >= |cos alpha|   (paper eq. 9)
+    (Y1-YA) - L1 sin(alpha) = 0   elsewhere                          (paper eq. 8)
+
+(both hold at the solution; the switch only picks the better-conditioned
+one), solved by Newton-Raphson warm-started from the previous solution.
+Velocity and acceleration come from automatic differentiation of the same
+constraint vector Phi(q, alpha):
+
+    Phi_q J = -Phi_alpha                     J = dq/dalpha, qdot = J omega
+    Phi_q qddot = -(d/dt Phi_q) qdot - (d/dt Phi_alpha) omega - Phi_alpha omega_dot
+
+Nothing of the paper's Jacobian matrices (eqs. 13-14, 20-21, which carry
+errors) is transcribed. All lengths are SI (m); the paper's mm are display
+units.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from ..data import read_table
+from ..model import Model
+
+__all__ = ["build", "paper_table", "identify_geometry", "PAPER_STATED_GEOMETRY_MM",
+           "ALPHA0", "ALPHA_END", "DURATION", "OMEGA_PAPER", "GEOMETRY_NAMES"]
+
+#: crank angle at t = 0 and at the end of the paper's run (Table 2), rad
+ALPHA0 = 1.658
+ALPHA_END = 0.6988
+#: duration of the paper's run, s
+DURATION = 2.4
+#: the paper's constant crank rate: alpha from 1.658 to 0.6988 rad in 2.4 s
+OMEGA_PAPER = (ALPHA_END - ALPHA0) / DURATION
+
+GEOMETRY_NAMES = ("XA", "YA", "XD", "YD", "L1", "L2", "L12", "L13", "L23")
+
+#: the dimensions stated in Section 4 of the paper (mm), which do NOT
+#: reproduce its Table 2 (see identify_geometry)
+PAPER_STATED_GEOMETRY_MM = {"XA": 0.0, "YA": 0.0, "XD": 5.0, "YD": 5.0,
+                            "L1": 50.0, "L2": 60.0, "L12": 10.0, "L13": 20.0, "L23": 10.0}
+
+_POINTS = ("X1", "Y1", "X2", "Y2", "X3", "Y3")
+
+
+def paper_table(number):
+    """Table 2, 3 or 4 of the paper as ``(times_s, {column: array})`` in paper units (mm, s)."""
+    name = {2: "linkage_table2_positions_mm", 3: "linkage_table3_tip_velocity_mm_s",
+            4: "linkage_table4_tip_acceleration_mm_s2"}[number]
+    rows = read_table(name)
+    cols = {k: np.array([r[k] for r in rows]) for k in rows[0] if k != "time_s"}
+    return np.array([r["time_s"] for r in rows]), cols
+
+
+def identify_geometry(points_mm):
+    """Identify the linkage geometry from sampled point positions (least squares).
+
+    The distances between the points of one rigid body are constant in time;
+    with A at the origin they define the geometry that produced the samples.
+    Each length is the least-squares fit of its sampled distances (their
+    mean); D is the least-squares centre of the circle traced by point 2
+    (Gauss-Newton on the geometric distances, started from the algebraic
+    circle fit, with the Jacobian from CasADi).
+
+    Parameters
+    ----------
+    points_mm : dict
+        Arrays ``X1 Y1 X2 Y2 X3 Y3`` (mm), one entry per sample.
+
+    Returns
+    -------
+    geometry : dict
+        ``XA YA XD YD L1 L2 L12 L13 L23`` in mm.
+    residuals : dict
+        RMS distance residual of each fitted length, mm.
+    """
+    P = {k: np.asarray(points_mm[k], dtype=float) for k in _POINTS}
+    if len({len(v) for v in P.values()}) != 1 or len(P["X1"]) < 3:
+        raise ValueError("identify_geometry needs at least 3 samples of every point")
+
+    def dist(a, b):
+        return np.hypot(P["X" + b] - P["X" + a], P["Y" + b] - P["Y" + a])
+
+    d1 = np.hypot(P["X1"], P["Y1"])
+    d12, d13, d23 = dist("1", "2"), dist("1", "3"), dist("2", "3")
+    # circle through the samples of point 2: algebraic fit, then geometric refinement
+    x2, y2 = P["X2"], P["Y2"]
+    A = np.column_stack([2 * x2, 2 * y2, np.ones_like(x2)])
+    c = np.linalg.lstsq(A, x2 ** 2 + y2 ** 2, rcond=None)[0]
+    w = ca.SX.sym("w", 2)
+    res = ca.sqrt((ca.DM(x2) - w[0]) ** 2 + (ca.DM(y2) - w[1]) ** 2)
+    res = res - ca.sum1(res) / len(x2)
+    jac = ca.Function("circle_fit", [w], [res, ca.jacobian(res, w)])
+    wk = np.array(c[:2])
+    for _ in range(20):
+        r, J = (np.array(v) for v in jac(wk))
+        step = np.linalg.lstsq(J, -r.ravel(), rcond=None)[0]
+        wk = wk + step
+        if np.max(np.abs(step)) < 1e-13:
+            break
+    d2 = np.hypot(x2 - wk[0], y2 - wk[1])
+    geom = {"XA": 0.0, "YA": 0.0, "XD": float(wk[0]), "YD": float(wk[1]),
+            "L1": float(d1.mean()), "L2": float(d2.mean()), "L12": float(d12.mean()),
+            "L13": float(d13.mean()), "L23": float(d23.mean())}
+    rms = {k: float(np.sqrt(np.mean((d - d.mean()) ** 2)))
+           for k, d in (("L1", d1), ("L2", d2), ("L12", d12), ("L13", d13), ("L23", d23))}
+    return geom, rms
+
+
+def identified_geometry_mm():
+    """The geometry identified from the paper's Table 2 (mm)."""
+    _, cols = paper_table(2)
+    return identify_geometry(cols)[0]
+
+
+def constraints(q, alpha, g):
+    """The constraint vector Phi(q, alpha) with the switching driving constraint.
+
+    ``g`` maps the geometry names to symbols or numbers.
+    """
+    X1, Y1, X2, Y2, X3, Y3 = (q[i] for i in range(6))
+    drive_x = (X1 - g["XA"]) - g["L1"] * ca.cos(alpha)
+    drive_y = (Y1 - g["YA"]) - g["L1"] * ca.sin(alpha)
+    use_x = ca.fabs(ca.sin(alpha)) >= ca.fabs(ca.cos(alpha))
+    return ca.vertcat(
+        (X1 - g["XA"]) ** 2 + (Y1 - g["YA"]) ** 2 - g["L1"] ** 2,
+        (X2 - g["XD"]) ** 2 + (Y2 - g["YD"]) ** 2 - g["L2"] ** 2,
+        (X2 - X1) ** 2 + (Y2 - Y1) ** 2 - g["L12"] ** 2,
+        (X3 - X1) ** 2 + (Y3 - Y1) ** 2 - g["L13"] ** 2,
+        (X3 - X2) ** 2 + (Y3 - Y2) ** 2 - g["L23"] ** 2,
+        ca.if_else(use_x, drive_x, drive_y),
+    )
+
+
+CONSTRAINT_NAMES = (
+    "crank A-1 length (L1)",
+    "link D-2 length (L2)",
+    "phalanx side 1-2 (L12)",
+    "phalanx side 1-3 (L13)",
+    "phalanx side 2-3 (L23)",
+    "driving constraint (crank angle alpha)",
+)
+
+
+def build(geometry_mm=None, alpha0=ALPHA0, omega=OMEGA_PAPER, scale=1.0, guess_mm=None):
+    """Build the UnderactuatedFinger model.
+
+    Parameters
+    ----------
+    geometry_mm : dict, optional
+        ``XA YA XD YD L1 L2 L12 L13 L23`` in mm; default: the geometry
+        identified from Table 2 (:func:`identify_geometry`).
+    alpha0 : float
+        Initial crank angle (rad), default 1.658 (Table 2).
+    omega : float
+        Start value of the crank rate input (rad/s), default the paper's
+        constant rate (1.658 -> 0.6988 rad in 2.4 s).
+    scale : float
+        Uniform scale of all lengths and pivot positions (see
+        :func:`fingersim.anthropometry.linkage_scale`).
+    guess_mm : sequence of 6 floats, optional
+        Initial guess of (X1, Y1, X2, Y2, X3, Y3) in mm for the first
+        position solve; default the first row of Table 2, scaled.
+
+    Returns
+    -------
+    Model
+    """
+    geom = dict(identified_geometry_mm() if geometry_mm is None else geometry_mm)
+    missing = set(GEOMETRY_NAMES) - set(geom)
+    if missing:
+        raise ValueError(f"geometry_mm lacks {sorted(missing)}")
+    if guess_mm is None:
+        _, t2 = paper_table(2)
+        guess_mm = [float(t2[k][0]) for k in _POINTS]
+    m = Model(
+        "UnderactuatedFinger",
+        "One-DOF underactuated prosthetic finger linkage in natural coordinates "
+        "(Soriano-Heras, Rubio, Barber 2024)",
+        start_time=0.0, stop_time=DURATION, step_size=1e-3,
+        documentation=__doc__,
+    )
+    mm = 1e-3 * scale
+    desc = {
+        "XA": "x of the fixed crank pivot A", "YA": "y of the fixed crank pivot A",
+        "XD": "x of the fixed pivot D", "YD": "y of the fixed pivot D",
+        "L1": "length of the crank A-1", "L2": "length of the link D-2",
+        "L12": "phalanx side 1-2", "L13": "phalanx side 1-3", "L23": "phalanx side 2-3",
+    }
+    g = {}
+    for name in GEOMETRY_NAMES:
+        is_len = name.startswith("L")
+        g[name] = m.add_parameter(name, geom[name] * mm, "m", desc[name], display_unit="mm",
+                                  min=0.0 if is_len else None)
+        if is_len:
+            m.add_assertion(g[name] > 0, f"{name} must be positive")
+    a0 = m.add_parameter("alpha0", alpha0, "rad", "initial crank angle", display_unit="deg")
+    omega_in = m.add_input("omega", omega, "rad/s", "crank angular velocity d(alpha)/dt",
+                           display_unit="deg/s")
+    omega_dot = m.add_input("omega_dot", 0.0, "rad/s2", "crank angular acceleration d(omega)/dt",
+                            display_unit="deg/s2")
+    alpha = m.add_state("alpha", a0, "rad", "crank angle (the degree of freedom)",
+                        display_unit="deg", output=True)
+    m.set_derivative("alpha", omega_in)
+
+    nominal = max(abs(v) for v in guess_mm) * 1e-3 * scale
+    q = ca.vertcat(*[m.add_implicit("q_" + k, guess_mm[i] * mm, "m",
+                                    f"natural coordinate {k} (position solve)",
+                                    display_unit="mm", nominal=nominal)
+                     for i, k in enumerate(_POINTS)])
+    phi = constraints(q, alpha, g)
+    for i, name in enumerate(CONSTRAINT_NAMES):
+        # scale the squared-distance rows to lengths so the tolerance reads in metres
+        m.add_residual(phi[i] / (2 * g["L1"]) if i < 5 else phi[i], name)
+
+    phi_q = ca.jacobian(phi, q)
+    phi_a = ca.jacobian(phi, alpha)
+    J = m.add_linear(["dq_dalpha_" + k for k in _POINTS], phi_q, -phi_a,
+                     "position sensitivity dq/dalpha (Phi_q J = -Phi_alpha)", unit="m/rad")
+    qd = J * omega_in
+    # acceleration: d/dt (Phi_q qd + Phi_alpha omega) = 0, derived by AD with qd as a seed
+    qd_s = ca.SX.sym("qd", 6)
+    w_s = ca.SX.sym("w")
+    vel_res = ca.mtimes(phi_q, qd_s) + phi_a * w_s
+    gamma = ca.jtimes(vel_res, q, qd_s) + ca.jacobian(vel_res, alpha) * w_s
+    gamma = ca.substitute(gamma, ca.vertcat(qd_s, w_s), ca.vertcat(qd, omega_in))
+    qdd = m.add_linear(["qdd_" + k for k in _POINTS], phi_q, -gamma - phi_a * omega_dot,
+                       "accelerations (Phi_q qdd = -(d/dt Phi_q) qd - (d/dt Phi_alpha) omega "
+                       "- Phi_alpha omega_dot)", unit="m/s2")
+
+    for i, k in enumerate(_POINTS):
+        m.add_output(k, q[i], "m", f"position {k} of point {k[1]}", display_unit="mm")
+    for i, k in enumerate(_POINTS):
+        m.add_output("V" + k[0].lower() + k[1], qd[i], "m/s",
+                     f"velocity d{k}/dt of point {k[1]}", display_unit="mm/s")
+    for i, k in enumerate(_POINTS):
+        m.add_output("A" + k[0].lower() + k[1], qdd[i], "m/s2",
+                     f"acceleration d2{k}/dt2 of point {k[1]}", display_unit="mm/s2")
+    m.add_output("V3", ca.sqrt(qd[4] ** 2 + qd[5] ** 2), "m/s",
+                 "speed of the fingertip (point 3)", display_unit="mm/s", min=0.0)
+    m.add_output("A3", ca.sqrt(qdd[4] ** 2 + qdd[5] ** 2), "m/s2",
+                 "magnitude of the fingertip acceleration", display_unit="mm/s2", min=0.0)
+    m.add_output("J3x", J[4], "m/rad", "dX3/dalpha: tip velocity per crank rate, x "
+                 "(the paper's linear velocity model)", display_unit="mm/rad")
+    m.add_output("J3y", J[5], "m/rad", "dY3/dalpha: tip velocity per crank rate, y",
+                 display_unit="mm/rad")
+    m.newton_tolerance = 1e-13
+    return m.validate()
+
+
+def paper_alpha(t):
+    """Crank angle of the paper's run at time t (constant omega)."""
+    return ALPHA0 + OMEGA_PAPER * np.asarray(t)
+
+
+def sweep_degrees():
+    """The crank sweep of the paper's run, degrees (about 55)."""
+    return math.degrees(ALPHA0 - ALPHA_END)

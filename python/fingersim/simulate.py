@@ -1,0 +1,157 @@
+"""Direct simulation of a model definition with CasADi (no FMU involved).
+
+This is the reference every FMU and Modelica export is compared with: the
+states are integrated by SUNDIALS CVODES through :func:`casadi.integrator`,
+the implicit unknowns are solved by CasADi's Newton rootfinder warm-started
+from the previous solution, and the outputs are evaluated from the same
+symbolic expressions the exporters use.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["Simulator", "simulate", "SimulationError"]
+
+
+class SimulationError(RuntimeError):
+    """A direct simulation failed (no Newton convergence, integrator failure)."""
+
+
+class Simulator:
+    """Evaluate and integrate a :class:`fingersim.model.Model`.
+
+    Parameters
+    ----------
+    model : Model
+    parameters : dict, optional
+        Parameter values overriding the defaults (SI).
+    rtol, atol : float
+        CVODES tolerances (absolute tolerance scaled by each state's nominal).
+    """
+
+    def __init__(self, model, parameters=None, rtol=1e-12, atol=1e-14):
+        self.model = model
+        self.fun = model.functions()
+        names = [v.name for v in model.parameters]
+        p = dict(zip(names, model.defaults()["p"]))
+        for k, v in (parameters or {}).items():
+            if k not in p:
+                raise KeyError(f"{model.name} has no parameter {k!r}")
+            p[k] = float(v)
+        self.p = np.array([p[n] for n in names], dtype=float)
+        self.u_names = [v.name for v in model.inputs]
+        self.nx, self.nz = len(model.states), len(model.implicits)
+        self.z = np.array(model.defaults()["z"], dtype=float)
+        self.rtol, self.atol = rtol, atol
+        t, x, u, pp, z = (ca.SX.sym(n, k) for n, k in
+                          (("t", 1), ("x", self.nx), ("u", len(self.u_names)), ("p", len(self.p)),
+                           ("z", self.nz)))
+        if self.nz:
+            r = self.fun["resid"](t, x, u, pp, z)
+            g = ca.Function("g", [z, ca.vertcat(t, x, u, pp)], [r])
+            self._root = ca.rootfinder("root", "newton", g,
+                                       {"abstol": model.newton_tolerance, "max_iter": 50,
+                                        "error_on_fail": False})
+        self._build_integrator()
+
+    def _build_integrator(self):
+        if not self.nx:
+            self._integ = None
+            return
+        m = self.model
+        x = ca.MX.sym("x", self.nx)
+        t = ca.MX.sym("t")
+        # time scaled to s in [0, 1] over one interval of length h = pv[1]
+        pv = ca.MX.sym("pv", 2 + len(self.u_names) + len(self.p) + self.nz)
+        t0, h = pv[0], pv[1]
+        u = pv[2:2 + len(self.u_names)]
+        p = pv[2 + len(self.u_names):2 + len(self.u_names) + len(self.p)]
+        zg = pv[2 + len(self.u_names) + len(self.p):]
+        if self.nz:
+            z = self._root(zg, ca.vertcat(t0 + h * t, x, u, p))
+        else:
+            z = ca.MX(0, 1)
+        xdot = h * self.fun["ode"](t0 + h * t, x, u, p, z)
+        nominal = np.array([v.nominal for v in m.states])
+        self._integ = ca.integrator("F", "cvodes", {"x": x, "t": t, "p": pv, "ode": xdot}, 0.0, 1.0,
+                                    {"reltol": self.rtol, "abstol": float(self.atol * nominal.min()),
+                                     "max_num_steps": 100000})
+
+    def _step(self, t0, x0, u, h):
+        res = self._integ(x0=x0, p=np.concatenate([[t0, h], u, self.p, self.z]))
+        return np.array(res["xf"]).ravel()
+
+    def solve_z(self, t, x, u):
+        """Solve the implicit unknowns at (t, x, u), warm-started; return z."""
+        if not self.nz:
+            return np.zeros(0)
+        z = np.array(self._root(self.z, np.concatenate([[t], x, u, self.p]))).ravel()
+        r = np.array(self.fun["resid"](t, x, u, self.p, z)).ravel()
+        if not np.all(np.isfinite(z)) or np.max(np.abs(r)) > 1e-9:
+            worst = int(np.argmax(np.abs(r)))
+            raise SimulationError(
+                f"{self.model.name}: Newton failed at t = {t:g}: residual "
+                f"{self.model.residuals[worst][1]!r} = {r[worst]:.3g}")
+        self.z = z
+        return z
+
+    def evaluate(self, t, x, u):
+        """Outputs and derivatives at one point: returns ``(y, xdot, z)``."""
+        z = self.solve_z(t, x, u)
+        y = np.array(self.fun["out"](t, x, u, self.p, z)).ravel()
+        xdot = np.array(self.fun["ode"](t, x, u, self.p, z)).ravel()
+        return y, xdot, z
+
+    def initial_state(self, t0, u0):
+        return np.array(self.fun["start"](t0, np.zeros(self.nx), u0, self.p, self.z)).ravel()
+
+    def run(self, times, inputs=None):
+        """Simulate on the grid ``times`` with inputs held over each interval.
+
+        Parameters
+        ----------
+        times : array_like
+            Increasing output times; the first is the start time.
+        inputs : dict or callable, optional
+            ``{name: value or callable(t)}`` or ``callable(t) -> dict``;
+            missing inputs keep their start values. Inputs are sampled at
+            each grid point and held constant until the next one (as in a
+            co-simulation with that communication step).
+
+        Returns
+        -------
+        numpy structured array with ``time``, every state and every output.
+        """
+        times = np.asarray(times, dtype=float)
+        if times.ndim != 1 or len(times) < 1 or np.any(np.diff(times) <= 0):
+            raise ValueError("times must be a strictly increasing 1-D grid")
+        m = self.model
+        u_start = dict(zip(self.u_names, m.defaults()["u"]))
+
+        def u_at(t):
+            vals = dict(u_start)
+            src = inputs(t) if callable(inputs) else (inputs or {})
+            for k, v in src.items():
+                if k not in vals:
+                    raise KeyError(f"{m.name} has no input {k!r}")
+                vals[k] = float(v(t)) if callable(v) else float(v)
+            return np.array([vals[n] for n in self.u_names], dtype=float)
+
+        names = ["time"] + [v.name for v in m.states] + [v.name for v in m.outputs]
+        out = np.zeros(len(times), dtype=[(n, float) for n in names])
+        u = u_at(times[0])
+        x = self.initial_state(times[0], u)
+        for k, t in enumerate(times):
+            u = u_at(t)
+            y, _, _ = self.evaluate(t, x, u)
+            out[k] = (t, *x, *y)
+            if k + 1 < len(times) and self.nx:
+                x = self._step(t, x, u, times[k + 1] - t)
+        return out
+
+
+def simulate(model, times, inputs=None, parameters=None, **kw):
+    """Shorthand for ``Simulator(model, parameters, **kw).run(times, inputs)``."""
+    return Simulator(model, parameters, **kw).run(times, inputs)
