@@ -83,14 +83,35 @@ class Simulator:
         res = self._integ(x0=x0, p=np.concatenate([[t0, h], u, self.p, self.z]))
         return np.array(res["xf"]).ravel()
 
+    def _newton(self, t, x, u, p, guess):
+        z = np.array(self._root(guess, np.concatenate([[t], x, u, p]))).ravel()
+        r = np.array(self.fun["resid"](t, x, u, p, z)).ravel()
+        ok = bool(np.all(np.isfinite(z)) and np.all(np.isfinite(r)) and np.max(np.abs(r)) <= 1e-9)
+        return z, r, ok
+
     def solve_z(self, t, x, u):
-        """Solve the implicit unknowns at (t, x, u), warm-started; return z."""
+        """Solve the implicit unknowns at (t, x, u), warm-started; return z.
+
+        If Newton fails from the warm start, the parameters are moved from the
+        model's defaults to the actual values in 2, 4, ... 64 homotopy steps
+        (the same strategy as the FMU runtime).
+        """
         if not self.nz:
             return np.zeros(0)
-        z = np.array(self._root(self.z, np.concatenate([[t], x, u, self.p]))).ravel()
-        r = np.array(self.fun["resid"](t, x, u, self.p, z)).ravel()
-        if not np.all(np.isfinite(z)) or np.max(np.abs(r)) > 1e-9:
-            worst = int(np.argmax(np.abs(r)))
+        z, r, ok = self._newton(t, x, u, self.p, self.z)
+        if not ok:
+            p0 = np.array(self.model.defaults()["p"], dtype=float)
+            n = 2
+            while not ok and n <= 64:
+                zh = np.array(self.model.defaults()["z"], dtype=float)
+                for k in range(1, n + 1):
+                    zh, r, ok = self._newton(t, x, u, p0 + (self.p - p0) * k / n, zh)
+                    if not ok:
+                        break
+                z = zh
+                n *= 2
+        if not ok:
+            worst = int(np.argmax(np.abs(np.nan_to_num(r, nan=np.inf))))
             raise SimulationError(
                 f"{self.model.name}: Newton failed at t = {t:g}: residual "
                 f"{self.model.residuals[worst][1]!r} = {r[worst]:.3g}")

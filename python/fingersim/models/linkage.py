@@ -154,6 +154,36 @@ CONSTRAINT_NAMES = (
 )
 
 
+def assembly_guess_mm(geometry_mm, alpha):
+    """Assembled configuration (mm) of ``geometry_mm`` at crank angle ``alpha``.
+
+    Found by continuation from the paper's configuration (Table 2, first
+    row, with the identified geometry): the geometry is moved in 32 steps
+    from the identified one to ``geometry_mm`` and the crank from 1.658 rad
+    to ``alpha``, each step a Newton solve warm-started from the previous
+    one, so the result lies on the same assembly branch as the paper's.
+    """
+    _, t2 = paper_table(2)
+    q = np.array([float(t2[k][0]) for k in _POINTS])
+    g0 = identified_geometry_mm()
+    qs = ca.SX.sym("q", 6)
+    ps = ca.SX.sym("g", len(GEOMETRY_NAMES) + 1)
+    gs = dict(zip(GEOMETRY_NAMES, [ps[i] for i in range(len(GEOMETRY_NAMES))]))
+    f = ca.Function("assembly", [qs, ps], [constraints(qs, ps[-1], gs)])
+    solver = ca.rootfinder("assembly_newton", "newton", f, {"abstol": 1e-12, "error_on_fail": False})
+    target = np.array([geometry_mm[k] for k in GEOMETRY_NAMES] + [alpha], dtype=float)
+    start = np.array([g0[k] for k in GEOMETRY_NAMES] + [ALPHA0])
+    for k in range(1, 33):
+        pk = start + (target - start) * k / 32
+        q = np.array(solver(q, pk)).ravel()
+    res = np.array(f(q, target)).ravel()
+    if not np.all(np.isfinite(q)) or np.max(np.abs(res)) > 1e-8 * max(1.0, np.max(np.abs(q))) ** 2:
+        worst = int(np.argmax(np.abs(np.nan_to_num(res, nan=np.inf))))
+        raise ValueError(f"the linkage geometry {geometry_mm} does not assemble at alpha = {alpha}: "
+                         f"constraint {CONSTRAINT_NAMES[worst]!r} has residual {res[worst]:.3g} mm^2")
+    return [float(v) for v in q]
+
+
 def build(geometry_mm=None, alpha0=ALPHA0, omega=OMEGA_PAPER, scale=1.0, guess_mm=None):
     """Build the UnderactuatedFinger model.
 
@@ -171,8 +201,9 @@ def build(geometry_mm=None, alpha0=ALPHA0, omega=OMEGA_PAPER, scale=1.0, guess_m
         Uniform scale of all lengths and pivot positions (see
         :func:`fingersim.anthropometry.linkage_scale`).
     guess_mm : sequence of 6 floats, optional
-        Initial guess of (X1, Y1, X2, Y2, X3, Y3) in mm for the first
-        position solve; default the first row of Table 2, scaled.
+        Initial guess of (X1, Y1, X2, Y2, X3, Y3) in mm (unscaled) for the
+        first position solve; default :func:`assembly_guess_mm` (the first
+        row of Table 2 for the identified geometry).
 
     Returns
     -------
@@ -183,8 +214,7 @@ def build(geometry_mm=None, alpha0=ALPHA0, omega=OMEGA_PAPER, scale=1.0, guess_m
     if missing:
         raise ValueError(f"geometry_mm lacks {sorted(missing)}")
     if guess_mm is None:
-        _, t2 = paper_table(2)
-        guess_mm = [float(t2[k][0]) for k in _POINTS]
+        guess_mm = assembly_guess_mm(geom, alpha0)
     m = Model(
         "UnderactuatedFinger",
         "One-DOF underactuated prosthetic finger linkage in natural coordinates "

@@ -1,0 +1,271 @@
+"""Study linkage_kinematics: reproduce Tables 2-4 and Figs. 7-9 of
+Soriano-Heras, Rubio and Barber (2024) with the CasADi model and every FMU.
+
+Writes ``report.md``, ``metrics.json``, CSVs and PNG figures to the output
+folder. Run with ``fingersim study linkage_kinematics``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from fingersim.anthropometry import linkage_scale
+from fingersim.fmurun import INTERFACES, fmu_path, run_fmu
+from fingersim.models import linkage
+from fingersim.simulate import SimulationError, simulate
+
+STEP = 1e-3
+POINTS = ("X1", "Y1", "X2", "Y2", "X3", "Y3")
+TABLE_COLS = {2: POINTS, 3: ("Vx3", "Vy3", "V3"), 4: ("Ax3", "Ay3", "A3")}
+TABLE_UNITS = {2: "mm", 3: "mm/s", 4: "mm/s2"}
+METRIC_KEYS = {2: "max_abs_error_table2_mm", 3: "max_abs_error_table3_mm_s",
+               4: "max_abs_error_table4_mm_s2"}
+
+
+def _at(res, times):
+    idx = [int(np.argmin(np.abs(res["time"] - t))) for t in times]
+    for i, t in zip(idx, times):
+        if abs(res["time"][i] - t) > 1e-9:
+            raise RuntimeError(f"result has no sample at t = {t}")
+    return idx
+
+
+def _table_values(res, times, number):
+    idx = _at(res, times)
+    return {c: np.asarray(res[c])[idx] * 1e3 for c in TABLE_COLS[number]}
+
+
+def _write_csv(path, res, names):
+    with open(path, "w") as fh:
+        fh.write(",".join(names) + "\n")
+        for row in res:
+            fh.write(",".join(f"{row[n]:.12g}" for n in names) + "\n")
+
+
+def _figures(out, res, tables, scaled):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = res["time"]
+    times, t2 = tables[2]
+    # Fig. 7: trajectories of the points, with the linkage drawn at the table instants
+    fig, ax = plt.subplots(figsize=(6.4, 6.0))
+    g = linkage.identified_geometry_mm()
+    for p, style in (("1", "C0"), ("2", "C1"), ("3", "C2")):
+        ax.plot(res["X" + p] * 1e3, res["Y" + p] * 1e3, style, label=f"point {p} (model)")
+        ax.plot(t2["X" + p], t2["Y" + p], style + "o", mfc="none", label=f"point {p} (paper Table 2)")
+    idx = _at(res, times)
+    for i in idx:
+        X = {k: res[k][i] * 1e3 for k in POINTS}
+        ax.plot([0, X["X1"]], [0, X["Y1"]], "k-", lw=0.8)
+        ax.plot([g["XD"], X["X2"]], [g["YD"], X["Y2"]], "k-", lw=0.8)
+        ax.fill([X["X1"], X["X2"], X["X3"]], [X["Y1"], X["Y2"], X["Y3"]], color="0.8", alpha=0.5)
+    ax.plot([0, g["XD"]], [0, g["YD"]], "ks", ms=4)
+    ax.set_aspect("equal")
+    ax.set_xlabel("X (mm)")
+    ax.set_ylabel("Y (mm)")
+    ax.set_title("Fig. 7: trajectories of points 1, 2, 3 (A at the origin)")
+    ax.legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(out / "fig7_trajectories.png", dpi=120)
+    plt.close(fig)
+
+    for number, fname, title, ylab in (
+            (3, "fig8_tip_velocity.png", "Fig. 8: velocity of the fingertip (point 3)", "mm/s"),
+            (4, "fig9_tip_acceleration.png", "Fig. 9: acceleration of the fingertip", "mm/s$^2$")):
+        times, tab = tables[number]
+        fig, ax = plt.subplots(figsize=(6.4, 4.2))
+        for c, col in zip(TABLE_COLS[number], ("C0", "C1", "C2")):
+            ax.plot(t, res[c] * 1e3, col, label=f"{c} (model)")
+            ax.plot(times, tab[c], col + "o", mfc="none", label=f"{c} (paper Table {number})")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel(ylab)
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=2)
+        fig.tight_layout()
+        fig.savefig(out / fname, dpi=120)
+        plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for label, r in scaled.items():
+        ax.plot(r["time"], r["V3"] * 1e3, label=label)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("tip speed V3 (mm/s)")
+    ax.set_title("Tip speed of the linkage scaled to DIN 33402-2 fingers")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "fig_din_scaled_tip_speed.png", dpi=120)
+    plt.close(fig)
+
+
+def _fmt(x, nd=4):
+    return f"{x:.{nd}f}"
+
+
+def main(out_dir, fmu_dir="fmu"):
+    """Run the study and write its results to ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    tables = {n: linkage.paper_table(n) for n in (2, 3, 4)}
+    times = tables[2][0]
+    grid = np.round(np.arange(0.0, linkage.DURATION + STEP / 2, STEP), 12)
+    model = linkage.build()
+
+    # ---------------------------------------------------------------- sources
+    results = {"CasADi": simulate(model, grid)}
+    for label, version, iface in INTERFACES:
+        path = fmu_path(fmu_dir, model.name, version)
+        results[label] = run_fmu(path, iface, linkage.DURATION, STEP)
+    ref = results["CasADi"]
+    _write_csv(out / "casadi_model.csv", ref, ["time", "alpha"] + [v.name for v in model.outputs])
+
+    # ------------------------------------------------------------- comparison
+    metrics = {"sources": {}}
+    comparison = {}
+    for src, res in results.items():
+        m = {}
+        comparison[src] = {}
+        for n in (2, 3, 4):
+            ours = _table_values(res, times, n)
+            paper = tables[n][1]
+            err = max(float(np.max(np.abs(ours[c] - paper[c]))) for c in TABLE_COLS[n])
+            m[METRIC_KEYS[n]] = err
+            comparison[src][n] = ours
+        idx = _at(res, grid[::100])
+        dev = max(float(np.max(np.abs(res[c][idx] - ref[c][idx]))) for c in POINTS)
+        m["max_abs_deviation_from_casadi_positions_m"] = dev
+        metrics["sources"][src] = m
+    metrics.update({src: v for src, v in metrics["sources"].items()})
+
+    # ---------------------------------------------------------------- geometry
+    ident, rms = linkage.identify_geometry(tables[2][1])
+    metrics["identified_geometry_mm"] = ident
+    metrics["identified_geometry_rms_residual_mm"] = rms
+    metrics["paper_stated_geometry_mm"] = dict(linkage.PAPER_STATED_GEOMETRY_MM)
+    stated_note = ""
+    try:
+        stated = simulate(linkage.build(geometry_mm=linkage.PAPER_STATED_GEOMETRY_MM), grid[::600])
+        sv = _table_values(stated, times, 2)
+        stated_err = max(float(np.max(np.abs(sv[c] - tables[2][1][c]))) for c in POINTS)
+        metrics["stated_geometry_max_abs_error_table2_mm"] = stated_err
+        stated_note = (f"Simulated with the stated dimensions, the points miss Table 2 by up to "
+                       f"{stated_err:.1f} mm.")
+    except SimulationError as e:
+        metrics["stated_geometry_max_abs_error_table2_mm"] = None
+        stated_note = f"With the stated dimensions the linkage does not assemble from the Table 2 start: {e}"
+
+    tip0 = float(math.hypot(tables[2][1]["X3"][0], tables[2][1]["Y3"][0]))
+    metrics["tip_distance_from_A_at_start_mm"] = tip0
+    # tip-speed drop (paper: 16.4 %, 40.23 -> 33.63 mm/s)
+    v0, v1 = float(ref["V3"][0] * 1e3), float(ref["V3"][-1] * 1e3)
+    metrics["tip_speed_mm_s"] = {"start": v0, "end": v1, "drop_percent": 100 * (v0 - v1) / v0}
+    metrics["omega_rad_s"] = linkage.OMEGA_PAPER
+    metrics["sweep_deg"] = linkage.sweep_degrees()
+
+    # ----------------------------------------------------------- DIN scaling
+    scaled, din = {}, {}
+    for sex, label in (("M", "man"), ("F", "woman")):
+        s = linkage_scale(sex, 50)
+        r = simulate(linkage.build(scale=s), grid)
+        key = f"DIN 33402-2 {label} P50 (scale {s:.4f})"
+        scaled[key] = r
+        path_len = float(np.sum(np.hypot(np.diff(r["X3"]), np.diff(r["Y3"]))) * 1e3)
+        din[label] = {"scale": s, "tip_speed_start_mm_s": float(r["V3"][0] * 1e3),
+                      "tip_speed_end_mm_s": float(r["V3"][-1] * 1e3),
+                      "tip_path_length_mm": path_len,
+                      "max_tip_acceleration_mm_s2": float(np.max(r["A3"]) * 1e3)}
+        _write_csv(out / f"din_{label}_p50.csv", r, ["time", "alpha", "X3", "Y3", "V3", "A3"])
+    metrics["din_scaled"] = din
+
+    _figures(out, ref, tables, scaled)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+
+    # ----------------------------------------------------------------- report
+    L = ["# Study linkage_kinematics", "",
+         "Reproduction of the kinematic results of Soriano-Heras, Rubio and Barber (2024), "
+         "*Mathematical analysis of underactuated fingers for prosthetic hands*, Tables 2-4 and "
+         "Figs. 7-9, with the CasADi model (`fingersim.simulate`, CVODES and Newton) and with "
+         "each FMU in each interface through fmpy (CS at a 1 ms communication step; ME with "
+         "CVode, rtol 1e-10).", "",
+         f"Run: alpha from {linkage.ALPHA0} rad to {linkage.ALPHA_END} rad in {linkage.DURATION} s at "
+         f"constant omega = {linkage.OMEGA_PAPER:.7f} rad/s ({linkage.sweep_degrees():.2f} deg sweep), "
+         "omega_dot = 0.", "",
+         "## Geometry", "",
+         "The dimensions stated in Section 4 of the paper do not reproduce its Table 2. The "
+         "distances between the points of Table 2 are constant in time (rigid links), so they "
+         "define the geometry that was simulated; A is at the origin. Each length is the "
+         "least-squares fit of its five sampled distances, and D the least-squares centre of the "
+         "circle traced by point 2.", "",
+         "| parameter | stated in the paper (mm) | identified from Table 2 (mm) | RMS residual (mm) |",
+         "|---|---|---|---|"]
+    for k in linkage.GEOMETRY_NAMES:
+        L.append(f"| {k} | {linkage.PAPER_STATED_GEOMETRY_MM[k]:g} | {ident[k]:.4f} | "
+                 f"{rms.get(k, float('nan')):.1e} |" if k in rms else
+                 f"| {k} | {linkage.PAPER_STATED_GEOMETRY_MM[k]:g} | {ident[k]:.4f} | - |")
+    L += ["", "The identified values are, to the print precision of Table 2, D = (-4, 5) mm, "
+          "L1 = 48.17, L2 = 60.02, L12 = 19.42, L13 = 34.80, L23 = 15.85 mm: a different (larger) "
+          "phalanx triangle and a different pivot offset than the text's L12 = 10, L13 = 20, "
+          "L23 = 10 mm and 5/5 mm offset. With the identified geometry the fingertip starts "
+          f"{tip0:.2f} mm from the crank pivot A, the 80 mm base-to-tip length the paper designs "
+          f"for; with the stated lengths the tip can be at most L1 + L13 = 70 mm from A. "
+          + stated_note, "",
+          "## Tables 2-4: the paper beside our values", "",
+          "Largest absolute deviation from the paper per table and source "
+          "(the paper prints 4 decimals):", "",
+          "| source | Table 2 (mm) | Table 3 (mm/s) | Table 4 (mm/s2) | max deviation from the CasADi model, positions (m) |",
+          "|---|---|---|---|---|"]
+    for src, m in metrics["sources"].items():
+        L.append(f"| {src} | {m[METRIC_KEYS[2]]:.4f} | {m[METRIC_KEYS[3]]:.4f} | "
+                 f"{m[METRIC_KEYS[4]]:.4f} | {m['max_abs_deviation_from_casadi_positions_m']:.1e} |")
+    for n in (2, 3, 4):
+        tt, paper = tables[n]
+        L += ["", f"### Table {n} ({TABLE_UNITS[n]}), paper / CasADi model / FMI 3 CS", "",
+              "| | " + " | ".join(f"{t:g} s" for t in tt) + " |",
+              "|---|" + "---|" * len(tt)]
+        for c in TABLE_COLS[n]:
+            L.append(f"| {c} paper | " + " | ".join(_fmt(v) for v in paper[c]) + " |")
+            L.append(f"| {c} CasADi | " + " | ".join(_fmt(v) for v in comparison["CasADi"][n][c]) + " |")
+            L.append(f"| {c} FMI3 CS | " + " | ".join(_fmt(v) for v in comparison["FMI3 CS"][n][c]) + " |")
+        if n == 2:
+            alpha_ours = np.asarray(ref["alpha"])[_at(ref, tt)]
+            L.append("| alpha paper (rad) | " + " | ".join(_fmt(v) for v in paper["alpha_rad"]) + " |")
+            L.append("| alpha CasADi (rad) | " + " | ".join(_fmt(v) for v in alpha_ours) + " |")
+    ts = metrics["tip_speed_mm_s"]
+    L += ["", "## Tip speed drop", "",
+          f"Paper: 16.4 %, from 40.23 mm/s to 33.63 mm/s. Ours: {ts['drop_percent']:.2f} %, from "
+          f"{ts['start']:.2f} mm/s to {ts['end']:.2f} mm/s.", "",
+          "## The linkage scaled to DIN 33402-2 fingers", "",
+          "The paper designs the finger for 80 mm from base to tip: the mean of the 50th-percentile "
+          "middle-finger lengths of men (83 mm) and women (77 mm) in DIN 33402-2 (its Table 1). "
+          "We scale every length and pivot coordinate of the identified linkage by the ratio of "
+          "the chosen hand's middle-finger length to 80 mm (geometric similarity; angles and "
+          "omega unchanged, so positions and speeds scale by the same factor and accelerations "
+          "too).", "",
+          "| hand | scale | tip speed start (mm/s) | tip speed end (mm/s) | tip path (mm) | max tip acceleration (mm/s2) |",
+          "|---|---|---|---|---|---|"]
+    for label, d in din.items():
+        L.append(f"| {label} P50 | {d['scale']:.4f} | {d['tip_speed_start_mm_s']:.2f} | "
+                 f"{d['tip_speed_end_mm_s']:.2f} | {d['tip_path_length_mm']:.2f} | "
+                 f"{d['max_tip_acceleration_mm_s2']:.2f} |")
+    L += ["", "## Figures", "",
+          "- `fig7_trajectories.png`: paths of points 1, 2, 3 with the linkage at the five table instants",
+          "- `fig8_tip_velocity.png`: Vx3, Vy3, V3 against Table 3",
+          "- `fig9_tip_acceleration.png`: Ax3, Ay3, A3 against Table 4",
+          "- `fig_din_scaled_tip_speed.png`: tip speed of the DIN-scaled linkages", "",
+          "## Data", "",
+          "`casadi_model.csv` (every output at 1 ms, SI units), `din_man_p50.csv`, "
+          "`din_woman_p50.csv`, `metrics.json`.", ""]
+    (out / "report.md").write_text("\n".join(L))
+    return metrics
+
+
+if __name__ == "__main__":
+    import sys
+    main(sys.argv[1] if len(sys.argv) > 1 else "results/linkage_kinematics")
