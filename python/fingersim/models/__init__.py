@@ -7,12 +7,14 @@ export by being registered here.
 
 from __future__ import annotations
 
-from . import linkage
+from . import finger_dynamics, linkage
 
-__all__ = ["MODELS", "build", "linkage"]
+__all__ = ["MODELS", "build", "finger_dynamics", "linkage"]
 
 MODELS = {
     "UnderactuatedFinger": linkage.build,
+    "FingerDynamics": finger_dynamics.build_dynamics,
+    "FingerInverseDynamics": finger_dynamics.build_inverse_dynamics,
 }
 
 

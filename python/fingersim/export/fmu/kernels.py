@@ -156,7 +156,7 @@ def generate_c(model, out_dir):
     kind_c = {"time": "FM_TIME", "state": "FM_STATE", "derivative": "FM_DERIVATIVE",
               "input": "FM_INPUT", "parameter": "FM_PARAMETER", "output": "FM_OUTPUT",
               "solver": "FM_SOLVER"}
-    lines = [_HEADER.format(name=model.name), '#include "fm_model.h"', f'#include "{kname}.h"', ""]
+    lines = [_HEADER.format(name=model.name), '#include <stddef.h>', '#include "fm_model.h"', f'#include "{kname}.h"', ""]
     lines.append("static const fm_variable vars[] = {")
     for v in fvars:
         start = v.start if v.start is not None else 0.0

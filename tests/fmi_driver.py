@@ -1,0 +1,143 @@
+"""A small uniform driver over fmpy's low-level FMI 2 / FMI 3 classes for the tests.
+
+It instantiates an FMU in ME or CS, captures every log message, and maps
+variable names to value references, so each test reads the same for both
+FMI versions.
+"""
+
+import ctypes
+import tempfile
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+
+OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
+
+
+class Driver:
+    """One FMU instance. ``kind`` is 'CS' or 'ME'."""
+
+    def __init__(self, path, kind, logging=True, instance="test"):
+        self.md = read_model_description(str(path))
+        self.version = int(self.md.fmiVersion[0])
+        self.kind = kind
+        self.tmp = tempfile.mkdtemp(prefix="fingersim_test_")
+        self.dir = extract(str(path), self.tmp)
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.logs = []
+        ident = (self.md.coSimulation if kind == "CS" else self.md.modelExchange).modelIdentifier
+        kw = dict(guid=self.md.guid, unzipDirectory=self.dir, modelIdentifier=ident,
+                  instanceName=instance)
+        if self.version == 2:
+            from fmpy import fmi2
+            from fmpy.logging import addLoggerProxy
+            cls = fmi2.FMU2Slave if kind == "CS" else fmi2.FMU2Model
+            self.fmu = cls(**kw)
+            cb = fmi2.fmi2CallbackFunctions()
+            cb.logger = fmi2.fmi2CallbackLoggerTYPE(self._log2)
+            cb.allocateMemory = fmi2.fmi2CallbackAllocateMemoryTYPE(fmi2.calloc)
+            cb.freeMemory = fmi2.fmi2CallbackFreeMemoryTYPE(fmi2.free)
+            addLoggerProxy(ctypes.byref(cb))
+            self._cb = cb
+            self.fmu.instantiate(callbacks=cb, loggingOn=logging)
+        else:
+            from fmpy import fmi3
+            cls = fmi3.FMU3Slave if kind == "CS" else fmi3.FMU3Model
+            self.fmu = cls(**kw)
+            self.fmu.instantiate(loggingOn=logging, logMessage=self._log3)
+        if logging:
+            cats = ["logStatusError", "logStatusDiscard", "logStatusWarning"]
+            self.fmu.setDebugLogging(True, cats)
+
+    # -------------------------------------------------------------- logging
+    def _log2(self, env, instance, status, category, message):
+        self.logs.append((status, category.decode(), message.decode()))
+
+    def _log3(self, env, status, category, message):
+        self.logs.append((status, category.decode(), message.decode()))
+
+    def messages(self):
+        return [m for _, _, m in self.logs]
+
+    def last_message(self):
+        return self.logs[-1][2] if self.logs else ""
+
+    # ------------------------------------------------------------- values
+    def set(self, **values):
+        refs = [self.vr[k] for k in values]
+        vals = [float(v) for v in values.values()]
+        if self.version == 2:
+            self.fmu.setReal(refs, vals)
+        else:
+            self.fmu.setFloat64(refs, vals)
+
+    def get(self, *names):
+        refs = [self.vr[n] for n in names]
+        vals = self.fmu.getReal(refs) if self.version == 2 else self.fmu.getFloat64(refs)
+        return list(vals)
+
+    def get1(self, name):
+        return self.get(name)[0]
+
+    # ------------------------------------------------------------ lifecycle
+    def init(self, start=0.0, stop=None, tolerance=None):
+        if self.version == 2:
+            self.fmu.setupExperiment(tolerance=tolerance, startTime=start, stopTime=stop)
+            self.fmu.enterInitializationMode()
+            self.fmu.exitInitializationMode()
+            if self.kind == "ME":
+                self.fmu.enterContinuousTimeMode()
+        else:
+            self.fmu.enterInitializationMode(tolerance=tolerance, startTime=start, stopTime=stop)
+            self.fmu.exitInitializationMode()
+            if self.kind == "ME":
+                self.fmu.enterContinuousTimeMode()
+
+    def step(self, t, h):
+        if self.version == 2:
+            return self.fmu.doStep(t, h)
+        return self.fmu.doStep(t, h)
+
+    def free(self):
+        try:
+            self.fmu.terminate()
+        except (FMICallException, Exception):
+            pass
+        self.fmu.freeInstance()
+
+    # ---------------------------------------------------------- derivatives
+    def directional(self, unknowns, knowns, seed):
+        u = [self.vr[n] for n in unknowns]
+        k = [self.vr[n] for n in knowns]
+        return list(self.fmu.getDirectionalDerivative(u, k, seed))
+
+    def adjoint(self, unknowns, knowns, seed):
+        u = [self.vr[n] for n in unknowns]
+        k = [self.vr[n] for n in knowns]
+        return list(self.fmu.getAdjointDerivative(u, k, seed))
+
+    # --------------------------------------------------------------- state
+    def get_state(self):
+        return self.fmu.getFMUState()
+
+    def set_state(self, s):
+        self.fmu.setFMUState(s)
+
+    def free_state(self, s):
+        self.fmu.freeFMUState(s)
+
+    def serialize(self, s):
+        return bytes(self.fmu.serializeFMUState(s))
+
+    def deserialize(self, data):
+        return self.fmu.deSerializeFMUState(data) if self.version == 2 else \
+            self.fmu.deserializeFMUState(data)
+
+
+def status_of(call):
+    """Run ``call()``; return 0 on success or the FMI status of the raised FMICallException."""
+    try:
+        call()
+    except FMICallException as e:
+        return e.status
+    return OK

@@ -1,0 +1,234 @@
+"""Properties every built FMU must have, for every model, FMI version and interface."""
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+from fingersim.models import MODELS
+from fmi_driver import Driver, ERROR, OK, status_of
+
+CASES = [(m, v) for m in MODELS for v in (2, 3)]
+
+
+def _path(fmu_dir, model, version):
+    return Path(fmu_dir) / f"fmi{version}" / f"{model}.fmu"
+
+
+@pytest.mark.parametrize("model,version", CASES)
+def test_validates_clean(fmu_dir, model, version):
+    path = _path(fmu_dir, model, version)
+    assert validate_fmu(str(path)) == []
+    fmpy_cli = Path(sys.executable).with_name("fmpy")
+    out = subprocess.run([str(fmpy_cli), "validate", str(path)], capture_output=True, text=True)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "problem" not in out.stdout.lower(), out.stdout
+
+
+@pytest.mark.parametrize("model,version", CASES)
+def test_layout_sources_and_both_interfaces(fmu_dir, model, version):
+    import zipfile
+    path = _path(fmu_dir, model, version)
+    md = read_model_description(str(path))
+    assert md.modelExchange is not None and md.coSimulation is not None
+    names = zipfile.ZipFile(path).namelist()
+    plat = "linux64" if version == 2 else "x86_64-linux"
+    assert f"binaries/{plat}/{model}.so" in names
+    for f in ("fm_runtime.c", f"fmi{version}.c", f"{model}_kernels.c", f"{model}_model.c"):
+        assert f"sources/{f}" in names
+    if version == 2:
+        assert {f.split("/")[-1] for f in md.modelExchange.sourceFiles} >= {"fm_runtime.c", "fmi2.c"}
+    else:
+        assert "sources/buildDescription.xml" in names
+    assert md.defaultExperiment is not None
+
+
+@pytest.mark.parametrize("model,version", CASES)
+def test_sources_compile_standalone(fmu_dir, model, version, tmp_path):
+    """An importer can rebuild the binary from the FMU's sources alone."""
+    import zipfile
+    from fingersim.export.fmu.builder import CFLAGS, fmi_header_dir
+    zipfile.ZipFile(_path(fmu_dir, model, version)).extractall(tmp_path)
+    src = tmp_path / "sources"
+    cfiles = sorted(str(p) for p in src.glob("*.c"))
+    so = tmp_path / "rebuilt.so"
+    r = subprocess.run(["gcc", *CFLAGS, f"-I{fmi_header_dir()}", f"-I{src}", *cfiles, "-o", str(so), "-lm"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    nm = subprocess.run(["nm", "-D", "--defined-only", str(so)], capture_output=True, text=True).stdout
+    exported = {line.split()[-1] for line in nm.splitlines() if " T " in line}
+    header = (fmi_header_dir() / f"fmi{version}Functions.h").read_text()
+    import re
+    declared = set(re.findall(rf"FMI{version}_Export\s+(fmi{version}\w+)TYPE", header))
+    declared = {d for d in declared}
+    assert declared, "no declarations parsed"
+    missing = declared - exported
+    assert not missing, f"not exported: {sorted(missing)}"
+    assert exported <= declared, f"extra exported symbols: {sorted(exported - declared)}"
+
+
+def _float_vars(md, causality):
+    return [v for v in md.modelVariables if v.causality == causality and v.type in ("Real", "Float64")]
+
+
+@pytest.mark.parametrize("model,version", CASES)
+@pytest.mark.parametrize("kind", ["CS", "ME"])
+def test_nan_input_and_parameter_rejected_with_message(fmu_dir, model, version, kind):
+    path = _path(fmu_dir, model, version)
+    md = read_model_description(str(path))
+    d = Driver(path, kind)
+    try:
+        params = _float_vars(md, "parameter")
+        assert status_of(lambda: d.set(**{params[0].name: math.nan})) == ERROR
+        assert "not finite" in d.last_message() and params[0].name in d.last_message()
+        inputs = _float_vars(md, "input")
+        if inputs:
+            assert status_of(lambda: d.set(**{inputs[0].name: math.inf})) == ERROR
+            assert "not finite" in d.last_message()
+        d.init(0.0)
+        if inputs:
+            assert status_of(lambda: d.set(**{inputs[0].name: math.nan})) == ERROR
+            assert "not finite" in d.last_message()
+            # the instance is still usable
+            d.set(**{inputs[0].name: inputs[0].start})
+        outs = [v.name for v in md.modelVariables if v.causality == "output"]
+        assert all(np.isfinite(d.get(*outs)))
+    finally:
+        d.free()
+
+
+@pytest.mark.parametrize("model,version", CASES)
+def test_out_of_sequence_and_bad_step(fmu_dir, model, version):
+    path = _path(fmu_dir, model, version)
+    d = Driver(path, "CS")
+    try:
+        # doStep before initialization: illegal in state instantiated
+        assert status_of(lambda: d.step(0.0, 1e-3)) == ERROR
+        assert "instantiated" in d.last_message().lower() or "state" in d.last_message().lower()
+        d.init(0.0)
+        assert status_of(lambda: d.step(0.0, 0.0)) == ERROR
+        assert "step" in d.last_message().lower()
+        assert status_of(lambda: d.step(0.0, -1e-3)) == ERROR
+        # a wrong communication point
+        assert status_of(lambda: d.step(0.5, 1e-3)) == ERROR
+        # still usable after the rejected calls
+        assert status_of(lambda: d.step(0.0, 1e-3)) == OK
+    finally:
+        d.free()
+
+
+@pytest.mark.parametrize("model,version", CASES)
+def test_unknown_value_reference(fmu_dir, model, version):
+    path = _path(fmu_dir, model, version)
+    d = Driver(path, "CS")
+    try:
+        bad = max(d.vr.values()) + 100
+        call = (lambda: d.fmu.getReal([bad])) if version == 2 else (lambda: d.fmu.getFloat64([bad]))
+        assert status_of(call) == ERROR
+        assert str(bad) in d.last_message()
+    finally:
+        d.free()
+
+
+def _set_states(d, x):
+    import ctypes
+    x = np.ascontiguousarray(x, dtype=float)
+    d.fmu.setContinuousStates(x.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), len(x))
+
+
+@pytest.mark.parametrize("model,version", CASES)
+@pytest.mark.parametrize("kind", ["CS", "ME"])
+def test_directional_derivatives_match_finite_differences(fmu_dir, model, version, kind):
+    """d(derivatives, outputs) / d(states, inputs) against central differences.
+
+    ME perturbs states (fmiSetContinuousStates) and inputs; CS perturbs inputs
+    (its states are not settable from outside).
+    """
+    path = _path(fmu_dir, model, version)
+    md = read_model_description(str(path))
+    states = [v.derivative.name for v in md.modelVariables if v.derivative is not None]
+    derivs = [v.name for v in md.modelVariables if v.derivative is not None]
+    inputs = [v.name for v in _float_vars(md, "input")]
+    outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+    knowns = (states if kind == "ME" else []) + inputs
+    unknowns = derivs + outputs
+    if not knowns:
+        pytest.skip("no knowns to perturb")
+    d = Driver(path, kind)
+    try:
+        d.init(0.0)
+        if kind == "CS":
+            d.step(0.0, 0.05)  # away from the start point
+        base = np.array(d.get(*knowns))
+        rng = np.random.default_rng(1)
+        seed = rng.normal(size=len(knowns)) * np.maximum(np.abs(base), 1e-2)
+        dd = np.array(d.directional(unknowns, knowns, list(seed)))
+
+        def at(eps):
+            vals = base + eps * seed
+            if kind == "ME" and states:
+                _set_states(d, vals[:len(states)])
+            if inputs:
+                d.set(**dict(zip(inputs, vals[len(knowns) - len(inputs):])))
+            return np.array(d.get(*unknowns))
+
+        h = 1e-6
+        fd = (at(h) - at(-h)) / (2 * h)
+        at(0.0)
+        scale = np.max(np.abs(fd)) + 1e-300
+        rel = np.abs(dd - fd) / np.maximum(np.abs(fd), 1e-3 * scale)
+        bad = {u: (a, b) for u, a, b, r in zip(unknowns, dd, fd, rel) if r >= 1e-6}
+        assert not bad, bad
+        if version == 3:
+            # the adjoint is the transpose of the directional derivative: <w, J v> = <J^T w, v>
+            w = rng.normal(size=len(unknowns))
+            adj = np.array(d.adjoint(unknowns, knowns, list(w)))
+            assert np.dot(w, dd) == pytest.approx(np.dot(adj, seed), rel=1e-10, abs=1e-14)
+    finally:
+        d.free()
+
+
+@pytest.mark.parametrize("model,version", CASES)
+def test_state_get_set_serialize_round_trip_bit_exact(fmu_dir, model, version):
+    path = _path(fmu_dir, model, version)
+    md = read_model_description(str(path))
+    outs = [v.name for v in md.modelVariables if v.causality == "output"]
+    h = md.defaultExperiment.stepSize or 1e-3
+    d = Driver(path, "CS")
+    try:
+        d.init(0.0)
+        t = 0.0
+        for _ in range(10):
+            d.step(t, h)
+            t += h
+        s = d.get_state()
+        blob = d.serialize(s)
+        run1 = []
+        for k in range(20):
+            d.step(t + k * h, h)
+            run1.append(d.get(*outs))
+        d.set_state(s)
+        run2 = []
+        for k in range(20):
+            d.step(t + k * h, h)
+            run2.append(d.get(*outs))
+        assert np.array_equal(np.array(run1), np.array(run2))
+        s2 = d.deserialize(blob)
+        d.set_state(s2)
+        run3 = []
+        for k in range(20):
+            d.step(t + k * h, h)
+            run3.append(d.get(*outs))
+        assert np.array_equal(np.array(run1), np.array(run3))
+        # a corrupted blob is rejected with a message
+        bad = b"XXXXXXX" + blob[7:]
+        assert status_of(lambda: d.deserialize(bad)) == ERROR
+        d.free_state(s)
+        d.free_state(s2)
+    finally:
+        d.free()
