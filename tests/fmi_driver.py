@@ -114,7 +114,8 @@ class Driver:
     def adjoint(self, unknowns, knowns, seed):
         u = [self.vr[n] for n in unknowns]
         k = [self.vr[n] for n in knowns]
-        return list(self.fmu.getAdjointDerivative(u, k, seed))
+        # fmpy's default nSensitivity is len(unknowns); the standard's is len(knowns)
+        return list(self.fmu.getAdjointDerivative(u, k, seed, nSensitivity=len(k)))
 
     # --------------------------------------------------------------- state
     def get_state(self):
@@ -130,8 +131,7 @@ class Driver:
         return bytes(self.fmu.serializeFMUState(s))
 
     def deserialize(self, data):
-        return self.fmu.deSerializeFMUState(data) if self.version == 2 else \
-            self.fmu.deserializeFMUState(data)
+        return self.fmu.deserializeFMUState(data)
 
 
 def status_of(call):

@@ -99,7 +99,7 @@ def test_scaled_model_obeys_similarity():
     out = []
     for p in (base, scaled):
         m = build_inverse_dynamics(p)
-        y = np.array(m.functions()["out"](0, np.zeros(0), u, np.array(m.defaults()["p"]), np.zeros(0))).ravel()
+        y = np.array(m.functions()["out"](0, np.zeros(0), u, np.array(m.defaults()["p"]), np.zeros(0), np.zeros(0))).ravel()
         names = [v.name for v in m.outputs]
         out.append(np.array([y[names.index(f"tau_d_{j}")] for j in ("mcp", "pip", "dip")]))
     assert out[1] == pytest.approx(s ** 5 * out[0], rel=1e-12)

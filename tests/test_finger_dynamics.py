@@ -133,7 +133,7 @@ def _eval_outputs(model, p, u, x=None):
     pv = np.array([p[v.name] for v in model.parameters])
     uv = np.array([u[v.name] for v in model.inputs])
     xv = np.zeros(len(model.states)) if x is None else np.array([x[v.name] for v in model.states])
-    y = np.array(f["out"](0.0, xv, uv, pv, np.zeros(0))).ravel()
+    y = np.array(f["out"](0.0, xv, uv, pv, np.zeros(0), np.zeros(0))).ravel()
     return {v.name: y[i] for i, v in enumerate(model.outputs)}
 
 
@@ -183,11 +183,11 @@ def test_assertions_reject_nonpositive_mass_inertia_length():
     names = [v.name for v in m.parameters]
     base = np.array(m.defaults()["p"])
     msgs = [a.message for a in m.assertions]
-    assert np.all(np.array(f(0, np.zeros(6), np.zeros(9), base, np.zeros(0))).ravel() == 1)
+    assert np.all(np.array(f(0, np.zeros(6), np.zeros(9), base, np.zeros(0), np.zeros(0))).ravel() == 1)
     for name in ("m1", "m3", "I2", "L1", "L3"):
         p = base.copy()
         p[names.index(name)] = 0.0
-        a = np.array(f(0, np.zeros(6), np.zeros(9), p, np.zeros(0))).ravel()
+        a = np.array(f(0, np.zeros(6), np.zeros(9), p, np.zeros(0), np.zeros(0))).ravel()
         assert a[msgs.index(f"{name} must be positive")] == 0
         assert np.sum(a == 0) == 1
     with pytest.raises(fd.FingerParameterError):
@@ -317,7 +317,7 @@ def test_forward_reproduces_motion_law_from_inverse_torques():
     def tau_at(t):
         th, om, dom = (a[:, 0] for a in motion_law([t], CYCLES_MEN, "B"))
         u = np.concatenate([th, om, dom])
-        y = np.array(fout(0.0, np.zeros(0), u, pinv, np.zeros(0))).ravel()
+        y = np.array(fout(0.0, np.zeros(0), u, pinv, np.zeros(0), np.zeros(0))).ravel()
         return {f"tau_{j}": y[names.index(f"tau_{j}")] for j in JOINTS}
 
     T = period(CYCLES_MEN, "B")

@@ -27,7 +27,7 @@ def test_validates_clean(fmu_dir, model, version):
     fmpy_cli = Path(sys.executable).with_name("fmpy")
     out = subprocess.run([str(fmpy_cli), "validate", str(path)], capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr
-    assert "problem" not in out.stdout.lower(), out.stdout
+    assert "no problems found" in out.stdout.lower(), out.stdout
 
 
 @pytest.mark.parametrize("model,version", CASES)
@@ -41,10 +41,12 @@ def test_layout_sources_and_both_interfaces(fmu_dir, model, version):
     assert f"binaries/{plat}/{model}.so" in names
     for f in ("fm_runtime.c", f"fmi{version}.c", f"{model}_kernels.c", f"{model}_model.c"):
         assert f"sources/{f}" in names
-    if version == 2:
-        assert {f.split("/")[-1] for f in md.modelExchange.sourceFiles} >= {"fm_runtime.c", "fmi2.c"}
-    else:
+    if version == 3:
         assert "sources/buildDescription.xml" in names
+    # FMI 2 <SourceFiles> / FMI 3 buildDescription.xml list every C file shipped
+    listed = {f for b in md.buildConfigurations for s in b.sourceFileSets for f in s.sourceFiles}
+    shipped = {n.split("/")[-1] for n in names if n.startswith("sources/") and n.endswith(".c")}
+    assert listed == shipped
     assert md.defaultExperiment is not None
 
 
@@ -127,6 +129,7 @@ def test_unknown_value_reference(fmu_dir, model, version):
     path = _path(fmu_dir, model, version)
     d = Driver(path, "CS")
     try:
+        d.init(0.0)
         bad = max(d.vr.values()) + 100
         call = (lambda: d.fmu.getReal([bad])) if version == 2 else (lambda: d.fmu.getFloat64([bad]))
         assert status_of(call) == ERROR
@@ -161,6 +164,15 @@ def test_directional_derivatives_match_finite_differences(fmu_dir, model, versio
         pytest.skip("no knowns to perturb")
     d = Driver(path, kind)
     try:
+        # inputs strictly inside their bounds (a start value may sit on a bound)
+        inner = {}
+        for v in _float_vars(md, "input"):
+            lo = float(v.min) if v.min is not None else -np.inf
+            hi = float(v.max) if v.max is not None else np.inf
+            if np.isfinite(lo) and np.isfinite(hi):
+                inner[v.name] = lo + 0.37 * (hi - lo)
+        if inner:
+            d.set(**inner)
         d.init(0.0)
         if kind == "CS":
             d.step(0.0, 0.05)  # away from the start point
@@ -177,8 +189,10 @@ def test_directional_derivatives_match_finite_differences(fmu_dir, model, versio
                 d.set(**dict(zip(inputs, vals[len(knowns) - len(inputs):])))
             return np.array(d.get(*unknowns))
 
-        h = 1e-6
-        fd = (at(h) - at(-h)) / (2 * h)
+        # fourth-order central differences: truncation ~h^4, and the Newton
+        # tolerance of implicit unknowns (~1e-13) amplified only by 1/h
+        h = 1e-4 / np.max(np.abs(seed) / np.maximum(np.abs(base), 1e-2))
+        fd = (-at(2 * h) + 8 * at(h) - 8 * at(-h) + at(-2 * h)) / (12 * h)
         at(0.0)
         scale = np.max(np.abs(fd)) + 1e-300
         rel = np.abs(dd - fd) / np.maximum(np.abs(fd), 1e-3 * scale)
@@ -198,7 +212,7 @@ def test_state_get_set_serialize_round_trip_bit_exact(fmu_dir, model, version):
     path = _path(fmu_dir, model, version)
     md = read_model_description(str(path))
     outs = [v.name for v in md.modelVariables if v.causality == "output"]
-    h = md.defaultExperiment.stepSize or 1e-3
+    h = float(md.defaultExperiment.stepSize or 1e-3)
     d = Driver(path, "CS")
     try:
         d.init(0.0)

@@ -18,7 +18,7 @@ def small():
 def test_valid_model_passes_and_evaluates():
     m = small().validate()
     f = m.functions()["ode"]
-    assert float(f(0, 3.0, ca.DM(0, 1), 2.0, ca.DM(0, 1))) == pytest.approx(-6.0)
+    assert float(f(0, 3.0, ca.DM(0, 1), 2.0, ca.DM(0, 1), ca.DM(0, 1))) == pytest.approx(-6.0)
 
 
 @pytest.mark.parametrize("name", ["1x", "a b", "time", "for", ""])

@@ -15,6 +15,9 @@ A :class:`Model` holds
     unknowns); they are kept as linear systems so that every exporter can
     write them as what they are (a factorised solve in C, a linear equation
     system in Modelica),
+  - discrete states ``xd`` updated at the instants ``t = k * sample_period``
+    by ``xd+ = h(t, x, u, p, z, xd)`` (sampled-data controllers); every
+    other expression may use them (they are held between samples),
   - assertions: conditions that must hold, each with a message.
 
 Everything else of the project (C kernels, modelDescription.xml, Modelica
@@ -53,7 +56,7 @@ class Variable:
         Identifier, unique in the model.
     kind : str
         Role in the equations: ``'parameter'``, ``'input'``, ``'state'``,
-        ``'output'``, ``'implicit'`` (z) or ``'linear'`` (v).
+        ``'discrete'`` (xd), ``'output'``, ``'implicit'`` (z) or ``'linear'`` (v).
     unit : str
         SI unit in Modelica syntax (``'m'``, ``'rad/s'``, ``'N.m'``).
     description : str
@@ -148,6 +151,8 @@ class Model:
         self.residuals: list[tuple[ca.SX, str]] = []
         self.linear_systems: list[LinearSystem] = []
         self.assertions: list[Assertion] = []
+        self._update: dict[str, ca.SX] = {}
+        self.sample_period: float | None = None
         self.newton_tolerance = 1e-12
 
     # ------------------------------------------------------------------ build
@@ -194,6 +199,19 @@ class Model:
                                  min, max, output=output, nominal=float(nominal)))
         self._x0[name] = ca.SX(start)
         return sym
+
+    def add_discrete_state(self, name, start, unit, description, *, display_unit=None,
+                           output=False):
+        """Declare a discrete state (held between samples) with a numeric start; return it."""
+        return self._add(Variable(name, "discrete", unit, description, float(start), display_unit,
+                                  output=output))
+
+    def set_update(self, name, expr):
+        """Define the sample update ``name(k+1) = expr`` (evaluated at ``t = k * sample_period``)."""
+        var = self._get(name, "discrete")
+        if name in self._update:
+            raise ModelDefinitionError(f"{self.name}: the update of {name} is defined twice")
+        self._update[var.name] = ca.SX(expr)
 
     def set_derivative(self, name, expr):
         """Define ``der(name) = expr``."""
@@ -275,6 +293,10 @@ class Model:
         return self.of_kind("output")
 
     @property
+    def discretes(self):
+        return self.of_kind("discrete")
+
+    @property
     def implicits(self):
         return self.of_kind("implicit")
 
@@ -321,6 +343,12 @@ class Model:
         both = self.substitute_linear(ca.vertcat(xdot, y))
         return both[: xdot.shape[0]], both[xdot.shape[0]:], r
 
+    def update_expr(self):
+        """Sample update of the discrete states (column vector, linear unknowns eliminated)."""
+        if not self.discretes:
+            return ca.SX(0, 1)
+        return self.substitute_linear(ca.vertcat(*[self._update[v.name] for v in self.discretes]))
+
     def start_expr(self):
         """Initial states as an expression of the parameters (column vector)."""
         return ca.vertcat(*[self._x0[v.name] for v in self.states]) if self.states else ca.SX(0, 1)
@@ -329,15 +357,18 @@ class Model:
         return ca.vertcat(*[a.condition for a in self.assertions]) if self.assertions else ca.SX(0, 1)
 
     def functions(self):
-        """CasADi Functions of the model with ``(t, x, u, p, z)`` arguments.
+        """CasADi Functions of the model with ``(t, x, u, p, z, xd)`` arguments.
 
         Returns a dict with ``'ode'``, ``'out'``, ``'resid'``, ``'start'``,
-        ``'asserts'``; each maps ``(t, x, u, p, z)`` to one column vector.
+        ``'asserts'``, ``'update'``; each maps ``(t, x, u, p, z, xd)`` to one
+        column vector.
         """
-        args = [self.t, self.vec("state"), self.vec("input"), self.vec("parameter"), self.vec("implicit")]
-        names = ["t", "x", "u", "p", "z"]
+        args = [self.t, self.vec("state"), self.vec("input"), self.vec("parameter"), self.vec("implicit"),
+                self.vec("discrete")]
+        names = ["t", "x", "u", "p", "z", "xd"]
         xdot, y, r = self.explicit()
         return {
+            "update": ca.Function("update", args, [self.update_expr()], names, ["xd_next"]),
             "ode": ca.Function("ode", args, [xdot], names, ["xdot"]),
             "out": ca.Function("out", args, [y], names, ["y"]),
             "resid": ca.Function("resid", args, [r], names, ["r"]),
@@ -351,6 +382,7 @@ class Model:
             "p": [v.start for v in self.parameters],
             "u": [v.start for v in self.inputs],
             "z": [v.start for v in self.implicits],
+            "xd": [v.start for v in self.discretes],
         }
 
     # ------------------------------------------------------------ validation
@@ -370,7 +402,7 @@ class Model:
         lin = {v.name for v in self.linears}
         xdot, y, r = self.explicit()
         checks = [("der", xdot), ("outputs", y), ("residuals", r), ("start", self.start_expr()),
-                  ("assertions", self.assertion_expr())]
+                  ("assertions", self.assertion_expr()), ("updates", self.update_expr())]
         for what, e in checks:
             names = {s.name() for s in ca.symvar(e)}
             unknown = names - known
@@ -387,11 +419,16 @@ class Model:
         for v in self.implicits:
             if v.name not in z_in_r:
                 raise ModelDefinitionError(f"{self.name}: implicit unknown {v.name!r} appears in no residual")
+        for v in self.discretes:
+            if v.name not in self._update:
+                raise ModelDefinitionError(f"{self.name}: discrete state {v.name!r} has no update (set_update)")
+        if self.discretes and not (self.sample_period and self.sample_period > 0):
+            raise ModelDefinitionError(f"{self.name}: discrete states need a positive sample_period")
         if not (self.stop_time > self.start_time and self.step_size > 0):
             raise ModelDefinitionError(f"{self.name}: bad default experiment")
         return self
 
     def __repr__(self):
         counts = ", ".join(f"{len(self.of_kind(k))} {k}" for k in
-                           ("parameter", "input", "state", "implicit", "linear", "output"))
+                           ("parameter", "input", "state", "discrete", "implicit", "linear", "output"))
         return f"<Model {self.name}: {counts}>"

@@ -194,7 +194,8 @@ def inverse_dynamics_along_law(cycles=CYCLES_MEN, reading="B", params=None, samp
     vals = {"theta": th, "omega": om, "domega": dom}
     U = np.vstack([vals[n.split("_")[0]][JOINTS.index(n.split("_")[1])] for n in u_names])
     Y = np.array(fun.map(samples)(np.zeros((1, samples)), np.zeros((0, samples)), U,
-                                  np.repeat(p[:, None], samples, axis=1), np.zeros((0, samples))))
+                                  np.repeat(p[:, None], samples, axis=1), np.zeros((0, samples)),
+                                  np.zeros((0, samples))))
     out = {"t": t, "theta": th, "omega": om, "domega": dom, "period": T,
            "w": angular_frequency(cycles, reading)}
     for i, n in enumerate(names):

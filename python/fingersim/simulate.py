@@ -44,12 +44,13 @@ class Simulator:
         self.u_names = [v.name for v in model.inputs]
         self.nx, self.nz = len(model.states), len(model.implicits)
         self.z = np.array(model.defaults()["z"], dtype=float)
+        self.xd = np.array(model.defaults()["xd"], dtype=float)
         self.rtol, self.atol = rtol, atol
         t, x, u, pp, z = (ca.SX.sym(n, k) for n, k in
                           (("t", 1), ("x", self.nx), ("u", len(self.u_names)), ("p", len(self.p)),
                            ("z", self.nz)))
         if self.nz:
-            r = self.fun["resid"](t, x, u, pp, z)
+            r = self.fun["resid"](t, x, u, pp, z, ca.SX(0, 1))
             g = ca.Function("g", [z, ca.vertcat(t, x, u, pp)], [r])
             self._root = ca.rootfinder("root", "newton", g,
                                        {"abstol": model.newton_tolerance, "max_iter": 50,
@@ -73,7 +74,7 @@ class Simulator:
             z = self._root(zg, ca.vertcat(t0 + h * t, x, u, p))
         else:
             z = ca.MX(0, 1)
-        xdot = h * self.fun["ode"](t0 + h * t, x, u, p, z)
+        xdot = h * self.fun["ode"](t0 + h * t, x, u, p, z, ca.MX(0, 1))
         nominal = np.array([v.nominal for v in m.states])
         self._integ = ca.integrator("F", "cvodes", {"x": x, "t": t, "p": pv, "ode": xdot}, 0.0, 1.0,
                                     {"reltol": self.rtol, "abstol": float(self.atol * nominal.min()),
@@ -85,7 +86,7 @@ class Simulator:
 
     def _newton(self, t, x, u, p, guess):
         z = np.array(self._root(guess, np.concatenate([[t], x, u, p]))).ravel()
-        r = np.array(self.fun["resid"](t, x, u, p, z)).ravel()
+        r = np.array(self.fun["resid"](t, x, u, p, z, self.xd)).ravel()
         ok = bool(np.all(np.isfinite(z)) and np.all(np.isfinite(r)) and np.max(np.abs(r)) <= 1e-9)
         return z, r, ok
 
@@ -121,12 +122,12 @@ class Simulator:
     def evaluate(self, t, x, u):
         """Outputs and derivatives at one point: returns ``(y, xdot, z)``."""
         z = self.solve_z(t, x, u)
-        y = np.array(self.fun["out"](t, x, u, self.p, z)).ravel()
-        xdot = np.array(self.fun["ode"](t, x, u, self.p, z)).ravel()
+        y = np.array(self.fun["out"](t, x, u, self.p, z, self.xd)).ravel()
+        xdot = np.array(self.fun["ode"](t, x, u, self.p, z, self.xd)).ravel()
         return y, xdot, z
 
     def initial_state(self, t0, u0):
-        return np.array(self.fun["start"](t0, np.zeros(self.nx), u0, self.p, self.z)).ravel()
+        return np.array(self.fun["start"](t0, np.zeros(self.nx), u0, self.p, self.z, self.xd)).ravel()
 
     def run(self, times, inputs=None):
         """Simulate on the grid ``times`` with inputs held over each interval.

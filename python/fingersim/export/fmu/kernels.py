@@ -50,7 +50,7 @@ def symbolic_system(model):
     t = ca.SX.sym("t")
     x, u, p, z = (ca.SX.sym(n, k) for n, k in (("x", nx), ("u", nu), ("p", npar), ("z", nz)))
     dx, du, dp = (ca.SX.sym(n, k) for n, k in (("dx", nx), ("du", nu), ("dp", npar)))
-    args = [t, x, u, p, z]
+    args = [t, x, u, p, z, ca.SX(0, 1)]
     xdot = fun["ode"](*args)
     y = fun["out"](*args)
     r = fun["resid"](*args)
@@ -76,6 +76,8 @@ def kernel_functions(model):
     s = symbolic_system(model)
     args = [s[k] for k in ARGS]
     d = ca.densify
+    if model.discretes:
+        raise NotImplementedError(f"{model.name}: discrete states are not exported yet")
     out = {
         "start": ca.Function("fm_start", args, [d(s["x0"])], ARGS, ["x0"]),
         "ode": ca.Function("fm_ode", args, [d(s["xdot"])], ARGS, ["xdot"]),

@@ -1,0 +1,1355 @@
+/*
+ * fm_runtime.c -- the generic, FMI-version independent fingersim FMU runtime.
+ *
+ * Implements fm_runtime.h on top of one model table (FM_MODEL, fm_model.h):
+ * instances and their memory, logging and the state-machine check, setting
+ * and getting values by value reference, evaluation of the model (Newton
+ * solve of the implicit unknowns z with a parameter homotopy as fallback,
+ * then assertions, ode and outputs), initialization, the Dormand-Prince 5(4)
+ * co-simulation integrator, directional and adjoint derivatives and FMU
+ * states (copy, restore, serialization).
+ *
+ * Hand-written once for all models; nothing here is model specific.
+ */
+#include <float.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fm_runtime.h"
+
+#define FM_MAX_STEPS   100000   /* internal integrator steps per communication step */
+#define FM_MAX_HOMOTOPY    64   /* largest number of parameter-homotopy substeps */
+#define FM_NSTAGE           7   /* Dormand-Prince stages */
+#define FM_STATE_VERSION    1   /* format version of serialized FMU states */
+
+struct fm_instance {
+    const fm_model *m;
+    int fmi;                    /* 2 or 3 */
+    fm_type type;
+    int state;                  /* one FM_S_* bit */
+    char *name;
+    fm_callbacks cb;
+    int logging_on;             /* debug logging (logCalls) switched on */
+    unsigned log_mask;          /* enabled FM_LOG_* categories */
+
+    /* numeric state: this, and only this, goes into an FMU state */
+    double t;
+    double *x, *u, *p, *z, *xdot, *y, *s;
+    double h_next;              /* integrator step proposed for the next step, 0: none */
+    double last_ok_time;        /* end of the last successful communication step */
+    int dirty;                  /* something changed since the last evaluation */
+    int solver_set[FM_SOLVER_COUNT];  /* solver setting set explicitly by the importer */
+    int last_step_status;
+    int event_mode_used;        /* FMI 3 co-simulation: importer uses event mode */
+
+    /* lookup: the variable of each vector element (NULL: not in the table) */
+    const fm_variable **vx, **vdx, **vu, **vp, **vy;
+    double *p_default;          /* parameter start values (homotopy origin) */
+
+    /* scratch vectors */
+    double *zs, *ztry, *zc, *pk, *r, *a;
+    double *x0, *z0, *xdot0, *y0, *k[FM_NSTAGE], *xs, *x5;
+    double *dx, *du, *dp, *dxdot, *dy, *bx, *bu, *bp;
+
+    /* kernel work arrays, shared by all kernels (called one at a time) */
+    const double **arg;
+    double **res;
+    long long *iw;
+    double *w;
+    double *block;              /* all double vectors above live in here */
+
+    char msg[768];              /* reason of the last evaluation failure */
+};
+
+typedef struct {                /* an FMU state: a copy of the numeric state */
+    char magic[8];
+    const fm_model *model;
+    int fmi, type;
+    size_t n;
+    double v[];
+} fm_fmu_state;
+
+typedef struct {                /* header of a serialized FMU state */
+    char magic[8];
+    uint32_t version, fmi, type, nx, nu, np, nz, ny, ns, nd, name_len, token_len;
+} fm_serial_header;
+
+const char *const fm_log_category_names[FM_LOG_NCATEGORIES] = {
+    "logCalls", "logStatusWarning", "logStatusDiscard", "logStatusError", "logStatusFatal"
+};
+
+/* ======================================================================== */
+/* memory, logging, state machine                                           */
+/* ======================================================================== */
+
+static void *fm_alloc(const fm_callbacks *cb, size_t n, size_t size) {
+    if (n == 0) n = 1;
+    return cb->alloc ? cb->alloc(n, size) : calloc(n, size);
+}
+
+static void fm_dealloc(const fm_callbacks *cb, void *ptr) {
+    if (!ptr) return;
+    if (cb->free) cb->free(ptr); else free(ptr);
+}
+
+static unsigned status_category(fm_status st) {
+    switch (st) {
+    case FM_WARNING: return FM_LOG_WARNING;
+    case FM_DISCARD: return FM_LOG_DISCARD;
+    case FM_ERROR:   return FM_LOG_ERROR;
+    case FM_FATAL:   return FM_LOG_FATAL;
+    default:         return FM_LOG_CALLS;
+    }
+}
+
+static const char *category_name(unsigned cat) {
+    int i;
+    for (i = 0; i < FM_LOG_NCATEGORIES; i++)
+        if (cat == (1u << i)) return fm_log_category_names[i];
+    return "logCalls";
+}
+
+/* Status messages are delivered unless their category was switched off;
+ * the call trace only while debug logging is on. */
+static int log_enabled(const fm_instance *I, unsigned cat) {
+    if (!I || !I->cb.bridge) return 0;
+    if (cat == FM_LOG_CALLS) return I->logging_on && (I->log_mask & cat);
+    return (I->log_mask & cat) != 0;
+}
+
+static void vlog(const fm_instance *I, fm_status st, unsigned cat, const char *fmt, va_list ap) {
+    char buf[1024];
+    if (!log_enabled(I, cat)) return;
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    I->cb.bridge(I->cb.logger, I->cb.env, I->name ? I->name : "", st, category_name(cat), buf);
+}
+
+void fm_log(fm_instance *I, fm_status st, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(I, st, status_category(st), fmt, ap);
+    va_end(ap);
+}
+
+void fm_log_call(fm_instance *I, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(I, FM_OK, FM_LOG_CALLS, fmt, ap);
+    va_end(ap);
+}
+
+int fm_logging_calls(const fm_instance *I) { return log_enabled(I, FM_LOG_CALLS); }
+
+/* Logging before an instance exists (fm_instantiate failures). */
+static void log_early(const fm_callbacks *cb, const char *name, const char *fmt, ...) FM_FORMAT(3, 4);
+static void log_early(const fm_callbacks *cb, const char *name, const char *fmt, ...) {
+    char buf[1024];
+    va_list ap;
+    if (!cb || !cb->bridge) return;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    cb->bridge(cb->logger, cb->env, name ? name : "", FM_ERROR, "logStatusError", buf);
+}
+
+static const char *state_name(const fm_instance *I, int st) {
+    static const char *const n2[FM_S_COUNT] = {
+        "instantiated", "initializationMode", "eventMode", "continuousTimeMode",
+        "stepComplete", "stepFailed", "terminated" };
+    static const char *const n3[FM_S_COUNT] = {
+        "instantiated", "initializationMode", "eventMode", "continuousTimeMode",
+        "stepMode", "stepDiscarded", "terminated" };
+    int i;
+    for (i = 0; i < FM_S_COUNT; i++)
+        if (st == (1 << i)) return I->fmi == 2 ? n2[i] : n3[i];
+    return "unknown";
+}
+
+int fm_state(const fm_instance *I) { return I->state; }
+void fm_set_machine_state(fm_instance *I, int state) { I->state = state; }
+fm_type fm_instance_type(const fm_instance *I) { return I->type; }
+const fm_model *fm_instance_model(const fm_instance *I) { return I->m; }
+double fm_time(const fm_instance *I) { return I->t; }
+double fm_last_successful_time(const fm_instance *I) { return I->last_ok_time; }
+fm_status fm_last_step_status(const fm_instance *I) { return (fm_status)I->last_step_status; }
+void fm_set_event_mode_used(fm_instance *I, int used) { I->event_mode_used = used; }
+int fm_event_mode_used(const fm_instance *I) { return I->event_mode_used; }
+
+int fm_check(fm_instance *I, const char *func, int mask) {
+    char allowed[256];
+    size_t len = 0;
+    int i;
+    if ((mask & FM_ONLY_ME) && I->type != FM_MODEL_EXCHANGE) {
+        fm_log(I, FM_ERROR, "%s: only for Model Exchange, this is a Co-Simulation instance", func);
+        return 0;
+    }
+    if ((mask & FM_ONLY_CS) && I->type != FM_CO_SIMULATION) {
+        fm_log(I, FM_ERROR, "%s: only for Co-Simulation, this is a Model Exchange instance", func);
+        return 0;
+    }
+    if (I->state & mask) return 1;
+    allowed[0] = '\0';
+    for (i = 0; i < FM_S_COUNT; i++) {
+        if (!(mask & (1 << i))) continue;
+        if (I->fmi == 3 && (1 << i) == FM_S_STEP_FAILED) continue;
+        len += (size_t)snprintf(allowed + len, sizeof allowed - len, "%s%s",
+                                len ? ", " : "", state_name(I, 1 << i));
+        if (len >= sizeof allowed) break;
+    }
+    fm_log(I, FM_ERROR, "%s: called in state %s, allowed in %s", func, state_name(I, I->state),
+           len ? allowed : "no state of this FMU");
+    return 0;
+}
+
+int fm_null(fm_instance *I, const char *func, const char *what, const void *ptr, size_t n) {
+    if (ptr || n == 0) return 0;
+    fm_log(I, FM_ERROR, "%s: %s is NULL", func, what);
+    return 1;
+}
+
+fm_status fm_set_debug_logging(fm_instance *I, const char *func, int on, size_t n,
+                               const char *const categories[]) {
+    unsigned mask = 0;
+    size_t i;
+    int j;
+    if (n == 0) {
+        I->logging_on = on;
+        I->log_mask = FM_LOG_ALL;
+        return FM_OK;
+    }
+    if (fm_null(I, func, "categories[]", categories, n)) return FM_ERROR;
+    for (i = 0; i < n; i++) {
+        unsigned bit = 0;
+        if (categories[i] && strcmp(categories[i], "logAll") == 0) bit = FM_LOG_ALL;
+        for (j = 0; j < FM_LOG_NCATEGORIES && categories[i]; j++)
+            if (strcmp(categories[i], fm_log_category_names[j]) == 0) bit = 1u << j;
+        if (!bit) {
+            fm_log(I, FM_ERROR, "%s: unknown log category '%s' (known: logAll, logCalls, "
+                   "logStatusWarning, logStatusDiscard, logStatusError, logStatusFatal)",
+                   func, categories[i] ? categories[i] : "(null)");
+            return FM_ERROR;
+        }
+        mask |= bit;
+    }
+    if (on) { I->logging_on = 1; I->log_mask = mask; }
+    else I->log_mask &= ~mask;
+    return FM_OK;
+}
+
+/* ======================================================================== */
+/* variables                                                                */
+/* ======================================================================== */
+
+static const fm_variable *find_var(const fm_model *m, unsigned int vr) {
+    int lo = 0, hi = m->nvars - 1;
+    while (lo <= hi) {
+        int mid = (lo + hi) / 2;
+        if (m->vars[mid].vr == vr) return &m->vars[mid];
+        if (m->vars[mid].vr < vr) lo = mid + 1; else hi = mid - 1;
+    }
+    return NULL;
+}
+
+static const fm_variable *lookup(fm_instance *I, const char *func, unsigned int vr) {
+    const fm_variable *v = find_var(I->m, vr);
+    if (!v)
+        fm_log(I, FM_ERROR, "%s: value reference %u is not a variable of this model (valid %u..%u)",
+               func, vr, I->m->vars[0].vr, I->m->vars[I->m->nvars - 1].vr);
+    return v;
+}
+
+static double *var_ptr(fm_instance *I, const fm_variable *v) {
+    switch (v->kind) {
+    case FM_TIME:       return &I->t;
+    case FM_STATE:      return &I->x[v->index];
+    case FM_DERIVATIVE: return &I->xdot[v->index];
+    case FM_INPUT:      return &I->u[v->index];
+    case FM_PARAMETER:  return &I->p[v->index];
+    case FM_OUTPUT:     return &I->y[v->index];
+    case FM_SOLVER:     return &I->s[v->index];
+    }
+    return NULL;
+}
+
+static const char *xname(const fm_instance *I, int i, char *buf, size_t len) {
+    if (I->vx[i]) return I->vx[i]->name;
+    snprintf(buf, len, "x[%d]", i);
+    return buf;
+}
+
+/* ======================================================================== */
+/* evaluation                                                               */
+/* ======================================================================== */
+
+static int call(fm_instance *I, const fm_kernel *k, const double *const *args, int nargs,
+                double *const *res, int nres) {
+    int i;
+    for (i = 0; i < nargs; i++) I->arg[i] = args[i];
+    for (i = 0; i < nres; i++) I->res[i] = res[i];
+    return k->eval(I->arg, I->res, I->iw, I->w, 0);
+}
+
+static int all_finite(const double *v, int n) {
+    int i;
+    for (i = 0; i < n; i++) if (!isfinite(v[i])) return 0;
+    return 1;
+}
+
+/* One call of the Newton kernel: zout from zguess at parameters p. */
+static int newton(fm_instance *I, double t, const double *x, const double *p,
+                  const double *zguess, double *zout) {
+    const double *args[5];
+    args[0] = &t; args[1] = x; args[2] = I->u; args[3] = p; args[4] = zguess;
+    if (call(I, &I->m->solve, args, 5, &zout, 1)) return 0;
+    return all_finite(zout, I->m->nz);
+}
+
+/* Is z a solution at (t, x, p)? Reports the worst residual (relative to its
+ * tolerance) in *worst / *worst_r. */
+static int converged(fm_instance *I, double t, const double *x, const double *p, const double *z,
+                     int *worst, double *worst_r) {
+    const fm_model *m = I->m;
+    const double *args[5];
+    double ratio_max = -1;
+    int k, ok = 1;
+    args[0] = &t; args[1] = x; args[2] = I->u; args[3] = p; args[4] = z;
+    if (call(I, &m->resid, args, 5, &I->r, 1))
+        for (k = 0; k < m->nz; k++) I->r[k] = NAN;
+    for (k = 0; k < m->nz; k++) {
+        double tol = m->resid_tol * (1 + fabs(m->z_nominal ? m->z_nominal[k] : 1.0));
+        double ratio = fabs(I->r[k]) / tol;
+        if (!isfinite(z[k]) || !isfinite(I->r[k])) ratio = INFINITY;
+        if (!(ratio <= 1)) ok = 0;
+        if (ratio > ratio_max) { ratio_max = ratio; *worst = k; *worst_r = I->r[k]; }
+    }
+    return ok;
+}
+
+/* Solve 0 = resid(t, x, u, p, z) for z, warm-started from z; on success z is
+ * overwritten with the solution, else z is unchanged and I->msg says why. */
+static int solve_z(fm_instance *I, double t, const double *x, double *z) {
+    const fm_model *m = I->m;
+    int nz = m->nz, np = m->np, worst = 0, dummy_k, n, k, i, same = 1, ok;
+    double worst_r = 0, dummy_r;
+
+    if (nz == 0) return 0;
+
+    /* 1. Newton from the last converged solution (its residual is the one
+     *    reported if everything fails) */
+    ok = newton(I, t, x, I->p, z, I->ztry);
+    if (converged(I, t, x, I->p, I->ztry, &worst, &worst_r) && ok) {
+        memcpy(z, I->ztry, (size_t)nz * sizeof(double));
+        return 0;
+    }
+
+    /* 2. homotopy: from the default parameters and the model's guess, step the
+     *    parameters linearly to their actual values in 1, 2, 4, ... substeps */
+    for (i = 0; i < np; i++) if (I->p[i] != I->p_default[i]) same = 0;
+    for (n = 1; n <= FM_MAX_HOMOTOPY; n *= 2) {
+        memcpy(I->zc, m->z_guess, (size_t)nz * sizeof(double));
+        for (k = 1; k <= n; k++) {
+            const double *pk = I->p;
+            if (k < n) {
+                double lambda = (double)k / n;
+                for (i = 0; i < np; i++)
+                    I->pk[i] = I->p_default[i] + lambda * (I->p[i] - I->p_default[i]);
+                pk = I->pk;
+            }
+            if (!newton(I, t, x, pk, I->zc, I->ztry) ||
+                !converged(I, t, x, pk, I->ztry, &dummy_k, &dummy_r)) break;
+            memcpy(I->zc, I->ztry, (size_t)nz * sizeof(double));
+        }
+        if (k > n) {
+            memcpy(z, I->zc, (size_t)nz * sizeof(double));
+            return 0;
+        }
+        if (same) break;   /* all substeps would be the same cold start */
+    }
+
+    snprintf(I->msg, sizeof I->msg,
+             "could not solve the implicit equations at t = %g: residual '%s' = %.1e after Newton "
+             "(tolerance %.1e)", t, m->resid_names ? m->resid_names[worst] : "?", worst_r,
+             m->resid_tol * (1 + fabs(m->z_nominal ? m->z_nominal[worst] : 1.0)));
+    return 1;
+}
+
+/* 0 if all assertions hold at (t, x, z), else 1 with I->msg set. */
+static int check_asserts(fm_instance *I, double t, const double *x, const double *z) {
+    const fm_model *m = I->m;
+    const double *args[5];
+    int k;
+    if (m->na == 0 || !m->asserts.eval) return 0;
+    args[0] = &t; args[1] = x; args[2] = I->u; args[3] = I->p; args[4] = z;
+    if (call(I, &m->asserts, args, 5, &I->a, 1)) {
+        snprintf(I->msg, sizeof I->msg, "the assertions could not be evaluated at t = %g", t);
+        return 1;
+    }
+    for (k = 0; k < m->na; k++) {
+        if (!(I->a[k] > 0)) {
+            snprintf(I->msg, sizeof I->msg, "assertion failed at t = %g: %s", t,
+                     m->assert_messages ? m->assert_messages[k] : "?");
+            return 1;
+        }
+    }
+    return 0;
+}
+
+/* Evaluate the model at (t, x): solve z (warm start from and result into z),
+ * check the assertions, compute xdot and, if y != NULL, the outputs.
+ * Returns 0 on success, else 1 with I->msg set (z unchanged then). */
+static int evaluate(fm_instance *I, double t, const double *x, double *z, double *xdot, double *y) {
+    const fm_model *m = I->m;
+    const double *args[5];
+    char buf[32];
+    int i;
+
+    if (solve_z(I, t, x, z)) {
+        char newton_msg[sizeof I->msg];
+        memcpy(newton_msg, I->msg, sizeof newton_msg);
+        /* a violated assertion (e.g. a non-positive length) explains more */
+        if (!check_asserts(I, t, x, z)) memcpy(I->msg, newton_msg, sizeof newton_msg);
+        return 1;
+    }
+    if (check_asserts(I, t, x, z)) return 1;
+
+    args[0] = &t; args[1] = x; args[2] = I->u; args[3] = I->p; args[4] = z;
+    if (m->nx > 0) {
+        if (call(I, &m->ode, args, 5, &xdot, 1)) {
+            snprintf(I->msg, sizeof I->msg, "the state derivatives could not be evaluated at t = %g", t);
+            return 1;
+        }
+        for (i = 0; i < m->nx; i++) {
+            if (!isfinite(xdot[i])) {
+                snprintf(I->msg, sizeof I->msg, "%s = %g is not finite at t = %g",
+                         I->vdx[i] ? I->vdx[i]->name : xname(I, i, buf, sizeof buf), xdot[i], t);
+                return 1;
+            }
+        }
+    }
+    if (y && m->ny > 0) {
+        if (call(I, &m->out, args, 5, &y, 1)) {
+            snprintf(I->msg, sizeof I->msg, "the outputs could not be evaluated at t = %g", t);
+            return 1;
+        }
+        for (i = 0; i < m->ny; i++) {
+            if (!isfinite(y[i])) {
+                snprintf(I->msg, sizeof I->msg, "output %s = %g is not finite at t = %g",
+                         I->vy[i] ? I->vy[i]->name : "?", y[i], t);
+                return 1;
+            }
+        }
+    }
+    return 0;
+}
+
+/* x = start(t, x, u, p, z): the initial states from the parameters. */
+static int eval_start(fm_instance *I) {
+    const fm_model *m = I->m;
+    const double *args[5];
+    char buf[32];
+    int i;
+    if (m->nx == 0 || !m->start.eval) return 0;
+    args[0] = &I->t; args[1] = I->x; args[2] = I->u; args[3] = I->p; args[4] = I->z;
+    if (call(I, &m->start, args, 5, &I->xs, 1)) {
+        snprintf(I->msg, sizeof I->msg, "the start values of the states could not be evaluated");
+        return 1;
+    }
+    for (i = 0; i < m->nx; i++) {
+        if (!isfinite(I->xs[i])) {
+            snprintf(I->msg, sizeof I->msg, "the start value of %s = %g is not finite",
+                     xname(I, i, buf, sizeof buf), I->xs[i]);
+            return 1;
+        }
+    }
+    memcpy(I->x, I->xs, (size_t)m->nx * sizeof(double));
+    return 0;
+}
+
+/* Bring z, xdot, y up to date (before initialization also x0); no logging. */
+static int update_quiet(fm_instance *I) {
+    if (!I->dirty) return 0;
+    if ((I->state & (FM_S_INSTANTIATED | FM_S_INIT)) && eval_start(I)) return 1;
+    if (evaluate(I, I->t, I->x, I->z, I->xdot, I->y)) return 1;
+    I->dirty = 0;
+    return 0;
+}
+
+/* Warn about calculated values outside their bounds. */
+static fm_status check_bounds(fm_instance *I, const char *func) {
+    const fm_model *m = I->m;
+    fm_status st = FM_OK;
+    int i;
+    for (i = 0; i < m->nvars; i++) {
+        const fm_variable *v = &m->vars[i];
+        double val;
+        if (v->kind != FM_STATE && v->kind != FM_DERIVATIVE && v->kind != FM_OUTPUT) continue;
+        if (!v->has_min && !v->has_max) continue;
+        val = *var_ptr(I, v);
+        if (v->has_min && val < v->min) {
+            fm_log(I, FM_WARNING, "%s: %s = %g is below its minimum %g at t = %g", func, v->name, val, v->min, I->t);
+            st = FM_WARNING;
+        } else if (v->has_max && val > v->max) {
+            fm_log(I, FM_WARNING, "%s: %s = %g is above its maximum %g at t = %g", func, v->name, val, v->max, I->t);
+            st = FM_WARNING;
+        }
+    }
+    return st;
+}
+
+fm_status fm_update(fm_instance *I, const char *func) {
+    if (!I->dirty) return FM_OK;
+    if (update_quiet(I)) {
+        /* in continuous-time mode the integrator may retry with a smaller step */
+        fm_status st = (I->state & FM_S_CONT) ? FM_DISCARD : FM_ERROR;
+        fm_log(I, st, "%s: %s", func, I->msg);
+        return st;
+    }
+    return check_bounds(I, func);
+}
+
+/* ======================================================================== */
+/* life cycle                                                               */
+/* ======================================================================== */
+
+static void set_start_values(fm_instance *I) {
+    const fm_model *m = I->m;
+    int i;
+    I->t = m->default_start_time;
+    memset(I->x, 0, (size_t)m->nx * sizeof(double));
+    memset(I->xdot, 0, (size_t)m->nx * sizeof(double));
+    memset(I->y, 0, (size_t)m->ny * sizeof(double));
+    memcpy(I->p, I->p_default, (size_t)m->np * sizeof(double));
+    for (i = 0; i < m->nvars; i++)
+        if (m->vars[i].kind == FM_INPUT) I->u[m->vars[i].index] = m->vars[i].start;
+    for (i = 0; i < m->nz; i++) I->z[i] = m->z_guess ? m->z_guess[i] : 0.0;
+    for (i = 0; i < FM_SOLVER_COUNT; i++) {
+        I->s[i] = m->solver_start ? m->solver_start[i] : 1e-6;
+        I->solver_set[i] = 0;
+    }
+    I->h_next = 0;
+    I->last_ok_time = I->t;
+    I->last_step_status = FM_OK;
+    I->dirty = 1;
+}
+
+/* Consistency of the generated table; returns a reason or NULL. */
+static const char *check_model(const fm_model *m) {
+    int i;
+    if (m->nvars < 1 || !m->vars || m->vars[0].kind != FM_TIME || m->vars[0].vr != 0)
+        return "vars[0] must be time with value reference 0";
+    for (i = 1; i < m->nvars; i++)
+        if (m->vars[i].vr <= m->vars[i - 1].vr) return "vars are not sorted by value reference";
+    for (i = 0; i < m->nvars; i++) {
+        const fm_variable *v = &m->vars[i];
+        int n = v->kind == FM_STATE || v->kind == FM_DERIVATIVE ? m->nx : v->kind == FM_INPUT ? m->nu
+              : v->kind == FM_PARAMETER ? m->np : v->kind == FM_OUTPUT ? m->ny
+              : v->kind == FM_SOLVER ? FM_SOLVER_COUNT : 1;
+        if (v->index < 0 || v->index >= n) return "a variable index is out of range";
+    }
+    if (m->nx > 0 && (!m->ode.eval || !m->start.eval)) return "nx > 0 but ode or start is NULL";
+    if (m->nz > 0 && (!m->solve.eval || !m->resid.eval || !m->z_guess))
+        return "nz > 0 but solve, resid or z_guess is NULL";
+    if (m->ny > 0 && !m->out.eval) return "ny > 0 but out is NULL";
+    if (m->na > 0 && !m->asserts.eval) return "na > 0 but asserts is NULL";
+    return NULL;
+}
+
+fm_instance *fm_instantiate(int fmi, fm_type type, const char *func, const char *instance_name,
+                            const char *token, const fm_callbacks *cb, int logging_on) {
+    const fm_model *m = &FM_MODEL;
+    const fm_kernel *kernels[8];
+    long long sz_arg = 8, sz_res = 3, sz_iw = 0, sz_w = 0;
+    size_t nd, off = 0;
+    const char *bad;
+    fm_instance *I;
+    int i, nk = 0;
+
+    if (!instance_name) { log_early(cb, "", "%s: instanceName is NULL", func); return NULL; }
+    if (!token || strcmp(token, m->token) != 0) {
+        log_early(cb, instance_name, "%s: %s '%s' does not match this model's '%s' (model %s)", func,
+                  fmi == 2 ? "fmuGUID" : "instantiationToken", token ? token : "(null)", m->token, m->name);
+        return NULL;
+    }
+    if ((bad = check_model(m)) != NULL) {
+        log_early(cb, instance_name, "%s: inconsistent model table of %s: %s", func, m->name, bad);
+        return NULL;
+    }
+
+    kernels[nk++] = &m->start; kernels[nk++] = &m->solve; kernels[nk++] = &m->resid;
+    kernels[nk++] = &m->ode; kernels[nk++] = &m->out; kernels[nk++] = &m->asserts;
+    kernels[nk++] = &m->fwd; kernels[nk++] = &m->adj;
+    for (i = 0; i < nk; i++) {
+        long long a = 0, r = 0, iw = 0, w = 0;
+        if (!kernels[i]->eval || !kernels[i]->work) continue;
+        if (kernels[i]->work(&a, &r, &iw, &w)) {
+            log_early(cb, instance_name, "%s: work size query of kernel %d failed", func, i);
+            return NULL;
+        }
+        if (a > sz_arg) sz_arg = a;
+        if (r > sz_res) sz_res = r;
+        if (iw > sz_iw) sz_iw = iw;
+        if (w > sz_w) sz_w = w;
+    }
+
+    I = (fm_instance *)fm_alloc(cb, 1, sizeof *I);
+    if (!I) { log_early(cb, instance_name, "%s: out of memory", func); return NULL; }
+    I->cb = *cb;
+    I->m = m;
+    I->fmi = fmi;
+    I->type = type;
+    I->logging_on = logging_on;
+    I->log_mask = FM_LOG_ALL;
+    I->state = FM_S_INSTANTIATED;
+
+    nd = 2u * m->nx + m->nu + 3u * m->np + m->ny + FM_SOLVER_COUNT  /* x xdot u p p_default pk y s */
+       + 5u * m->nz + m->na                                          /* z zs ztry zc r, a */
+       + (4u + FM_NSTAGE) * m->nx + m->nz + m->ny                    /* x0 xdot0 xs x5 k[], z0 y0 */
+       + 3u * m->nx + 2u * m->nu + 2u * m->np + m->ny;                /* dx dxdot bx du bu dp bp dy */
+    I->name = (char *)fm_alloc(cb, strlen(instance_name) + 1, 1);
+    I->block = (double *)fm_alloc(cb, nd, sizeof(double));
+    I->vx = (const fm_variable **)fm_alloc(cb, 2u * m->nx + m->nu + m->np + m->ny, sizeof(fm_variable *));
+    I->arg = (const double **)fm_alloc(cb, (size_t)sz_arg, sizeof(double *));
+    I->res = (double **)fm_alloc(cb, (size_t)sz_res, sizeof(double *));
+    I->iw = (long long *)fm_alloc(cb, (size_t)sz_iw, sizeof(long long));
+    I->w = (double *)fm_alloc(cb, (size_t)sz_w, sizeof(double));
+    if (!I->name || !I->block || !I->vx || !I->arg || !I->res || !I->iw || !I->w) {
+        log_early(cb, instance_name, "%s: out of memory", func);
+        fm_free_instance(I);
+        return NULL;
+    }
+    strcpy(I->name, instance_name);
+
+#define TAKE(ptr, n) do { (ptr) = I->block + off; off += (size_t)(n); } while (0)
+    TAKE(I->x, m->nx); TAKE(I->xdot, m->nx); TAKE(I->u, m->nu); TAKE(I->p, m->np);
+    TAKE(I->p_default, m->np); TAKE(I->pk, m->np); TAKE(I->y, m->ny); TAKE(I->s, FM_SOLVER_COUNT);
+    TAKE(I->z, m->nz); TAKE(I->zs, m->nz); TAKE(I->ztry, m->nz); TAKE(I->zc, m->nz); TAKE(I->r, m->nz);
+    TAKE(I->a, m->na);
+    TAKE(I->x0, m->nx); TAKE(I->xdot0, m->nx); TAKE(I->xs, m->nx); TAKE(I->x5, m->nx);
+    for (i = 0; i < FM_NSTAGE; i++) TAKE(I->k[i], m->nx);
+    TAKE(I->z0, m->nz); TAKE(I->y0, m->ny);
+    TAKE(I->dx, m->nx); TAKE(I->dxdot, m->nx); TAKE(I->bx, m->nx); TAKE(I->du, m->nu);
+    TAKE(I->bu, m->nu); TAKE(I->dp, m->np); TAKE(I->bp, m->np); TAKE(I->dy, m->ny);
+#undef TAKE
+
+    I->vdx = I->vx + m->nx;
+    I->vu = I->vdx + m->nx;
+    I->vp = I->vu + m->nu;
+    I->vy = I->vp + m->np;
+    for (i = 0; i < m->nvars; i++) {
+        const fm_variable *v = &m->vars[i];
+        switch (v->kind) {
+        case FM_STATE:      I->vx[v->index] = v; break;
+        case FM_DERIVATIVE: I->vdx[v->index] = v; break;
+        case FM_INPUT:      I->vu[v->index] = v; break;
+        case FM_PARAMETER:  I->vp[v->index] = v; I->p_default[v->index] = v->start; break;
+        case FM_OUTPUT:     I->vy[v->index] = v; break;
+        default: break;
+        }
+    }
+    set_start_values(I);
+    return I;
+}
+
+void fm_free_instance(fm_instance *I) {
+    fm_callbacks cb;
+    if (!I) return;
+    cb = I->cb;
+    fm_dealloc(&cb, I->name);
+    fm_dealloc(&cb, I->block);
+    fm_dealloc(&cb, (void *)I->vx);
+    fm_dealloc(&cb, (void *)I->arg);
+    fm_dealloc(&cb, I->res);
+    fm_dealloc(&cb, I->iw);
+    fm_dealloc(&cb, I->w);
+    fm_dealloc(&cb, I);
+}
+
+fm_status fm_reset(fm_instance *I) {
+    set_start_values(I);
+    I->state = FM_S_INSTANTIATED;
+    return FM_OK;
+}
+
+/* ======================================================================== */
+/* initialization                                                           */
+/* ======================================================================== */
+
+fm_status fm_setup_experiment(fm_instance *I, const char *func, int tolerance_defined,
+                              double tolerance, double start_time) {
+    if (!isfinite(start_time)) {
+        fm_log(I, FM_ERROR, "%s: startTime = %g is not finite", func, start_time);
+        return FM_ERROR;
+    }
+    if (tolerance_defined && !(tolerance > 0 && isfinite(tolerance))) {
+        fm_log(I, FM_ERROR, "%s: tolerance = %g must be positive", func, tolerance);
+        return FM_ERROR;
+    }
+    if (tolerance_defined && !I->solver_set[FM_SOLVER_RTOL]) I->s[FM_SOLVER_RTOL] = tolerance;
+    I->t = start_time;
+    I->last_ok_time = start_time;
+    I->dirty = 1;
+    return FM_OK;
+}
+
+fm_status fm_enter_initialization(fm_instance *I, const char *func) {
+    I->dirty = 1;
+    if (update_quiet(I)) {
+        fm_log(I, FM_ERROR, "%s: %s", func, I->msg);
+        return FM_ERROR;
+    }
+    I->state = FM_S_INIT;
+    return check_bounds(I, func);
+}
+
+fm_status fm_exit_initialization(fm_instance *I, const char *func, int next_state) {
+    I->dirty = 1;   /* recompute x0: parameters may have changed in initialization mode */
+    if (update_quiet(I)) {
+        fm_log(I, FM_ERROR, "%s: %s", func, I->msg);
+        return FM_ERROR;
+    }
+    I->state = next_state;
+    I->h_next = 0;
+    I->last_ok_time = I->t;
+    return check_bounds(I, func);
+}
+
+/* ======================================================================== */
+/* set / get                                                                */
+/* ======================================================================== */
+
+/* Can value be stored into v now? Logs the reason if not. */
+static int settable(fm_instance *I, const char *func, const fm_variable *v, double value) {
+    const int early = FM_S_INSTANTIATED | FM_S_INIT;
+    const int tunable = early | FM_S_EVENT | FM_S_STEP;
+    switch (v->kind) {
+    case FM_TIME:
+        fm_log(I, FM_ERROR, "%s: %s (value reference %u) is the independent variable; use fmi%dSetTime "
+               "or the arguments of fmi%d%s", func, v->name, v->vr, I->fmi, I->fmi,
+               I->fmi == 2 ? "SetupExperiment" : "EnterInitializationMode");
+        return 0;
+    case FM_STATE:
+        fm_log(I, FM_ERROR, "%s: %s is a continuous state; it can only be set with fmi%dSetContinuousStates",
+               func, v->name, I->fmi);
+        return 0;
+    case FM_DERIVATIVE:
+    case FM_OUTPUT:
+        fm_log(I, FM_ERROR, "%s: %s is calculated and cannot be set", func, v->name);
+        return 0;
+    case FM_PARAMETER:
+    case FM_SOLVER:
+        if (v->kind == FM_PARAMETER && !v->tunable && !(I->state & early)) {
+            fm_log(I, FM_ERROR, "%s: parameter %s is fixed and cannot be set in state %s", func, v->name,
+                   state_name(I, I->state));
+            return 0;
+        }
+        if (!(I->state & tunable)) {
+            fm_log(I, FM_ERROR, "%s: tunable parameter %s cannot be set in state %s", func, v->name,
+                   state_name(I, I->state));
+            return 0;
+        }
+        break;
+    case FM_INPUT:
+        break;
+    }
+    if (!isfinite(value)) {
+        fm_log(I, FM_ERROR, "%s: %s = %g is not finite", func, v->name, value);
+        return 0;
+    }
+    if (v->has_min && value < v->min) {
+        fm_log(I, FM_ERROR, "%s: %s = %g is below its minimum %g", func, v->name, value, v->min);
+        return 0;
+    }
+    if (v->has_max && value > v->max) {
+        fm_log(I, FM_ERROR, "%s: %s = %g is above its maximum %g", func, v->name, value, v->max);
+        return 0;
+    }
+    if (v->kind == FM_SOLVER && v->index == FM_SOLVER_RTOL && !(value > 0)) {
+        fm_log(I, FM_ERROR, "%s: %s = %g must be positive", func, v->name, value);
+        return 0;
+    }
+    return 1;
+}
+
+fm_status fm_set_real(fm_instance *I, const char *func, const unsigned int vr[], size_t n,
+                      const double value[]) {
+    size_t i;
+    /* check everything first: a rejected call changes nothing */
+    for (i = 0; i < n; i++) {
+        const fm_variable *v = lookup(I, func, vr[i]);
+        if (!v || !settable(I, func, v, value[i])) return FM_ERROR;
+    }
+    for (i = 0; i < n; i++) {
+        const fm_variable *v = find_var(I->m, vr[i]);
+        *var_ptr(I, v) = value[i];
+        if (v->kind == FM_SOLVER) I->solver_set[v->index] = 1;
+        fm_log_call(I, "%s: %s = %.17g", func, v->name, value[i]);
+    }
+    if (n > 0) I->dirty = 1;
+    return FM_OK;
+}
+
+fm_status fm_get_real(fm_instance *I, const char *func, const unsigned int vr[], size_t n,
+                      double value[]) {
+    fm_status st = FM_OK;
+    int need = 0;
+    size_t i;
+    for (i = 0; i < n; i++) {
+        const fm_variable *v = lookup(I, func, vr[i]);
+        if (!v) return FM_ERROR;
+        if (v->kind == FM_DERIVATIVE || v->kind == FM_OUTPUT ||
+            (v->kind == FM_STATE && (I->state & (FM_S_INSTANTIATED | FM_S_INIT))))
+            need = 1;
+    }
+    if (need) {
+        st = fm_update(I, func);
+        if (st > FM_WARNING) return st;
+    }
+    for (i = 0; i < n; i++) {
+        const fm_variable *v = find_var(I->m, vr[i]);
+        value[i] = *var_ptr(I, v);
+        fm_log_call(I, "%s: %s = %.17g", func, v->name, value[i]);
+    }
+    return st;
+}
+
+fm_status fm_no_variables(fm_instance *I, const char *func, const char *type_name,
+                          const unsigned int vr[], size_t n) {
+    if (n == 0) return FM_OK;
+    fm_log(I, FM_ERROR, "%s: this model has no %s variables (value reference %u)", func, type_name, vr[0]);
+    return FM_ERROR;
+}
+
+/* ======================================================================== */
+/* model exchange                                                           */
+/* ======================================================================== */
+
+static int count_ok(fm_instance *I, const char *func, size_t n, int expected, const char *what) {
+    if (n == (size_t)expected) return 1;
+    fm_log(I, FM_ERROR, "%s: expected %d %s, got %zu", func, expected, what, n);
+    return 0;
+}
+
+fm_status fm_set_time(fm_instance *I, const char *func, double t) {
+    if (!isfinite(t)) {
+        fm_log(I, FM_ERROR, "%s: time = %g is not finite", func, t);
+        return FM_ERROR;
+    }
+    if (t != I->t) I->dirty = 1;
+    I->t = t;
+    return FM_OK;
+}
+
+fm_status fm_set_states(fm_instance *I, const char *func, const double x[], size_t nx) {
+    char buf[32];
+    int i;
+    if (!count_ok(I, func, nx, I->m->nx, "states")) return FM_ERROR;
+    for (i = 0; i < I->m->nx; i++) {
+        if (!isfinite(x[i])) {
+            fm_log(I, FM_ERROR, "%s: %s = %g is not finite", func, xname(I, i, buf, sizeof buf), x[i]);
+            return FM_ERROR;
+        }
+    }
+    if (nx > 0) {
+        memcpy(I->x, x, nx * sizeof(double));
+        I->dirty = 1;
+    }
+    return FM_OK;
+}
+
+fm_status fm_get_states(fm_instance *I, const char *func, double x[], size_t nx) {
+    fm_status st = FM_OK;
+    if (!count_ok(I, func, nx, I->m->nx, "states")) return FM_ERROR;
+    if (I->state & (FM_S_INSTANTIATED | FM_S_INIT)) {
+        st = fm_update(I, func);
+        if (st > FM_WARNING) return st;
+    }
+    if (nx > 0) memcpy(x, I->x, nx * sizeof(double));
+    return st;
+}
+
+fm_status fm_get_derivatives(fm_instance *I, const char *func, double xdot[], size_t nx) {
+    fm_status st;
+    if (!count_ok(I, func, nx, I->m->nx, "states")) return FM_ERROR;
+    st = fm_update(I, func);
+    if (st > FM_WARNING) return st;
+    if (nx > 0) memcpy(xdot, I->xdot, nx * sizeof(double));
+    return st;
+}
+
+fm_status fm_get_nominals(fm_instance *I, const char *func, double nominal[], size_t nx) {
+    size_t i;
+    if (!count_ok(I, func, nx, I->m->nx, "states")) return FM_ERROR;
+    for (i = 0; i < nx; i++) nominal[i] = I->m->x_nominal ? I->m->x_nominal[i] : 1.0;
+    return FM_OK;
+}
+
+fm_status fm_get_event_indicators(fm_instance *I, const char *func, double g[], size_t ng) {
+    (void)g;
+    return count_ok(I, func, ng, 0, "event indicators") ? FM_OK : FM_ERROR;
+}
+
+/* ======================================================================== */
+/* co-simulation: Dormand-Prince 5(4)                                       */
+/* ======================================================================== */
+
+static const double DP_C[FM_NSTAGE] = { 0, 1.0 / 5, 3.0 / 10, 4.0 / 5, 8.0 / 9, 1, 1 };
+static const double DP_A[FM_NSTAGE][FM_NSTAGE - 1] = {
+    { 0 },
+    { 1.0 / 5 },
+    { 3.0 / 40, 9.0 / 40 },
+    { 44.0 / 45, -56.0 / 15, 32.0 / 9 },
+    { 19372.0 / 6561, -25360.0 / 2187, 64448.0 / 6561, -212.0 / 729 },
+    { 9017.0 / 3168, -355.0 / 33, 46732.0 / 5247, 49.0 / 176, -5103.0 / 18656 },
+    { 35.0 / 384, 0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84 } };
+/* error weights: 5th-order minus 4th-order solution */
+static const double DP_E[FM_NSTAGE] = {
+    71.0 / 57600, 0, -71.0 / 16695, 71.0 / 1920, -17253.0 / 339200, 22.0 / 525, -1.0 / 40 };
+
+static double atol_of(const fm_instance *I, int i) {
+    double nom = I->m->x_nominal ? fabs(I->m->x_nominal[i]) : 1.0;
+    return I->s[FM_SOLVER_RTOL] * (nom > 0 ? nom : 1.0);
+}
+
+/* One trial step of size h from (t, x = I->x, k[0]); stage z's are warm-started
+ * in I->zs. Result: I->x5, k[6] = f(t + h, x5), scaled error norm *err.
+ * Returns 1 (I->msg set) if a stage could not be evaluated. */
+static int dp_step(fm_instance *I, double t, double h, double *err) {
+    int nx = I->m->nx, s, j, i;
+    double sum = 0;
+    for (s = 1; s < FM_NSTAGE; s++) {
+        double *xs = s == FM_NSTAGE - 1 ? I->x5 : I->xs;
+        for (i = 0; i < nx; i++) {
+            double acc = 0;
+            for (j = 0; j < s; j++) acc += DP_A[s][j] * I->k[j][i];
+            xs[i] = I->x[i] + h * acc;
+        }
+        if (evaluate(I, s == FM_NSTAGE - 1 ? t + h : t + DP_C[s] * h, xs, I->zs, I->k[s], NULL))
+            return 1;
+    }
+    for (i = 0; i < nx; i++) {
+        double e = 0, sc;
+        for (j = 0; j < FM_NSTAGE; j++) e += DP_E[j] * I->k[j][i];
+        sc = atol_of(I, i) + I->s[FM_SOLVER_RTOL] * fmax(fabs(I->x[i]), fabs(I->x5[i]));
+        sum += (h * e / sc) * (h * e / sc);
+    }
+    *err = sqrt(sum / nx);
+    return 0;
+}
+
+/* Integrate I->x, I->z from I->t to tend. Returns 1 with I->msg on failure. */
+static int integrate(fm_instance *I, double tend) {
+    const fm_model *m = I->m;
+    int nx = m->nx, i, steps = 0;
+    double t = I->t, h = I->h_next, err;
+    char why[sizeof I->msg];
+
+    memcpy(I->k[0], I->xdot, (size_t)nx * sizeof(double));   /* f(t, x): I is up to date */
+    if (!(h > 0)) {   /* first step: ~1% of the time scale of the solution */
+        double d0 = 0, d1 = 0;
+        for (i = 0; i < nx; i++) {
+            double sc = atol_of(I, i) + I->s[FM_SOLVER_RTOL] * fabs(I->x[i]);
+            d0 += (I->x[i] / sc) * (I->x[i] / sc);
+            d1 += (I->k[0][i] / sc) * (I->k[0][i] / sc);
+        }
+        d0 = sqrt(d0 / nx); d1 = sqrt(d1 / nx);
+        h = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+    }
+    while (t < tend) {
+        double hmin = 16 * DBL_EPSILON * fmax(1.0, fabs(t)), fac;
+        int last = 0;
+        if (++steps > FM_MAX_STEPS) {
+            snprintf(I->msg, sizeof I->msg, "more than %d internal steps needed between t = %g and %g "
+                     "(reached t = %g with step size %g)", FM_MAX_STEPS, I->t, tend, t, h);
+            return 1;
+        }
+        if (t + h > tend - hmin) { h = tend - t; last = 1; }
+        memcpy(I->zs, I->z, (size_t)m->nz * sizeof(double));
+        if (dp_step(I, t, h, &err)) {           /* a stage failed: retry smaller */
+            memcpy(why, I->msg, sizeof why);
+            h *= 0.25;
+            if (h < hmin) {
+                snprintf(I->msg, sizeof I->msg, "%.700s (step size underflow at t = %g)", why, t);
+                return 1;
+            }
+            continue;
+        }
+        fac = err > 0 ? fmin(5.0, fmax(0.2, 0.9 * pow(err, -0.2))) : 5.0;
+        if (err <= 1) {                         /* accept */
+            t = last ? tend : t + h;
+            memcpy(I->x, I->x5, (size_t)nx * sizeof(double));
+            memcpy(I->z, I->zs, (size_t)m->nz * sizeof(double));
+            memcpy(I->k[0], I->k[FM_NSTAGE - 1], (size_t)nx * sizeof(double));   /* FSAL */
+        }
+        h *= fac;
+        if (h < hmin && t < tend) {
+            snprintf(I->msg, sizeof I->msg, "step size underflow at t = %g (h = %g, error norm %g)", t, h, err);
+            return 1;
+        }
+    }
+    I->t = tend;
+    I->h_next = h;
+    return 0;
+}
+
+fm_status fm_do_step(fm_instance *I, const char *func, double tc, double h) {
+    const fm_model *m = I->m;
+    double t0 = I->t, h0 = I->h_next;
+    int dirty0 = I->dirty, fail;
+    fm_status st;
+
+    if (!isfinite(h) || !(h > 0)) {
+        fm_log(I, FM_ERROR, "%s: communicationStepSize = %g must be > 0", func, h);
+        return FM_ERROR;
+    }
+    if (!isfinite(tc) || fabs(tc - I->t) > 1e-9 * (1 + fabs(I->t))) {
+        fm_log(I, FM_ERROR, "%s: currentCommunicationPoint = %.17g does not match the FMU's time %.17g",
+               func, tc, I->t);
+        return FM_ERROR;
+    }
+    memcpy(I->x0, I->x, (size_t)m->nx * sizeof(double));
+    memcpy(I->z0, I->z, (size_t)m->nz * sizeof(double));
+    memcpy(I->xdot0, I->xdot, (size_t)m->nx * sizeof(double));
+    memcpy(I->y0, I->y, (size_t)m->ny * sizeof(double));
+
+    /* inputs are held constant over the step; integration starts from a
+     * consistent point (t, x, z, xdot); outputs are evaluated at t + h */
+    fail = update_quiet(I);
+    if (!fail && m->nx > 0) fail = integrate(I, t0 + h);
+    if (!fail) {
+        I->t = t0 + h;
+        I->dirty = 1;
+        fail = update_quiet(I);
+    }
+    if (fail) {
+        fm_log(I, FM_DISCARD, "%s: %s; step from t = %g to %g discarded, the FMU is back at t = %g",
+               func, I->msg, t0, t0 + h, t0);
+        I->t = t0;
+        I->h_next = h0;
+        I->dirty = dirty0;
+        memcpy(I->x, I->x0, (size_t)m->nx * sizeof(double));
+        memcpy(I->z, I->z0, (size_t)m->nz * sizeof(double));
+        memcpy(I->xdot, I->xdot0, (size_t)m->nx * sizeof(double));
+        memcpy(I->y, I->y0, (size_t)m->ny * sizeof(double));
+        I->last_ok_time = t0;
+        I->last_step_status = FM_DISCARD;
+        return FM_DISCARD;
+    }
+    I->last_ok_time = I->t;
+    st = check_bounds(I, func);
+    I->last_step_status = st;
+    return st;
+}
+
+/* ======================================================================== */
+/* directional and adjoint derivatives                                      */
+/* ======================================================================== */
+
+static int is_known(const fm_variable *v) {
+    return v->kind == FM_STATE || v->kind == FM_INPUT || v->kind == FM_PARAMETER;
+}
+
+static int check_refs(fm_instance *I, const char *func, const unsigned int unknowns[], size_t nu,
+                      const unsigned int knowns[], size_t nk) {
+    size_t i;
+    for (i = 0; i < nk; i++) {
+        const fm_variable *v = lookup(I, func, knowns[i]);
+        if (!v) return 0;
+        if (!is_known(v)) {
+            fm_log(I, FM_ERROR, "%s: known %s (value reference %u) must be a state, an input or a parameter",
+                   func, v->name, v->vr);
+            return 0;
+        }
+    }
+    for (i = 0; i < nu; i++) {
+        const fm_variable *v = lookup(I, func, unknowns[i]);
+        if (!v) return 0;
+        if (!is_known(v) && v->kind != FM_DERIVATIVE && v->kind != FM_OUTPUT) {
+            fm_log(I, FM_ERROR, "%s: unknown %s (value reference %u) must be a derivative, an output, "
+                   "a state, an input or a parameter", func, v->name, v->vr);
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* The element of (a_x, a_u, a_p) or (a_xdot, a_y) that belongs to variable v. */
+static double *slot(const fm_variable *v, double *ax, double *au, double *ap, double *axdot, double *ay) {
+    switch (v->kind) {
+    case FM_STATE:      return &ax[v->index];
+    case FM_INPUT:      return &au[v->index];
+    case FM_PARAMETER:  return &ap[v->index];
+    case FM_DERIVATIVE: return &axdot[v->index];
+    case FM_OUTPUT:     return &ay[v->index];
+    default:            return NULL;
+    }
+}
+
+static fm_status derivative_prepare(fm_instance *I, const char *func, const fm_kernel *k, const char *what,
+                                    const unsigned int unknowns[], size_t nu,
+                                    const unsigned int knowns[], size_t nk) {
+    fm_status st;
+    if (!k->eval) {
+        fm_log(I, FM_ERROR, "%s: this model provides no %s derivatives", func, what);
+        return FM_ERROR;
+    }
+    if (!check_refs(I, func, unknowns, nu, knowns, nk)) return FM_ERROR;
+    st = fm_update(I, func);
+    return st > FM_WARNING ? FM_ERROR : st;
+}
+
+fm_status fm_directional_derivative(fm_instance *I, const char *func,
+                                    const unsigned int unknowns[], size_t n_unknowns,
+                                    const unsigned int knowns[], size_t n_knowns,
+                                    const double seed[], double sensitivity[]) {
+    const fm_model *m = I->m;
+    const double *args[8];
+    double *res[2];
+    fm_status st = derivative_prepare(I, func, &m->fwd, "directional", unknowns, n_unknowns, knowns, n_knowns);
+    size_t i;
+    if (st > FM_WARNING) return st;
+    memset(I->dx, 0, (size_t)m->nx * sizeof(double));
+    memset(I->du, 0, (size_t)m->nu * sizeof(double));
+    memset(I->dp, 0, (size_t)m->np * sizeof(double));
+    for (i = 0; i < n_knowns; i++)
+        *slot(find_var(m, knowns[i]), I->dx, I->du, I->dp, NULL, NULL) += seed[i];
+    args[0] = &I->t; args[1] = I->x; args[2] = I->u; args[3] = I->p; args[4] = I->z;
+    args[5] = I->dx; args[6] = I->du; args[7] = I->dp;
+    res[0] = I->dxdot; res[1] = I->dy;
+    if (call(I, &m->fwd, args, 8, res, 2)) {
+        fm_log(I, FM_ERROR, "%s: the directional derivative could not be evaluated at t = %g", func, I->t);
+        return FM_ERROR;
+    }
+    for (i = 0; i < n_unknowns; i++) {
+        const fm_variable *v = find_var(m, unknowns[i]);
+        sensitivity[i] = *slot(v, I->dx, I->du, I->dp, I->dxdot, I->dy);
+        if (!isfinite(sensitivity[i])) {
+            fm_log(I, FM_ERROR, "%s: the derivative of %s is not finite at t = %g", func, v->name, I->t);
+            return FM_ERROR;
+        }
+    }
+    return st;
+}
+
+fm_status fm_adjoint_derivative(fm_instance *I, const char *func,
+                                const unsigned int unknowns[], size_t n_unknowns,
+                                const unsigned int knowns[], size_t n_knowns,
+                                const double seed[], double sensitivity[]) {
+    const fm_model *m = I->m;
+    const double *args[7];
+    double *res[3];
+    fm_status st = derivative_prepare(I, func, &m->adj, "adjoint", unknowns, n_unknowns, knowns, n_knowns);
+    size_t i;
+    if (st > FM_WARNING) return st;
+    /* seeds on the unknowns; dxdot/dy hold the adjoint seeds bxdot/by, and
+     * unknowns that are themselves knowns contribute directly (identity) */
+    memset(I->dxdot, 0, (size_t)m->nx * sizeof(double));
+    memset(I->dy, 0, (size_t)m->ny * sizeof(double));
+    memset(I->dx, 0, (size_t)m->nx * sizeof(double));
+    memset(I->du, 0, (size_t)m->nu * sizeof(double));
+    memset(I->dp, 0, (size_t)m->np * sizeof(double));
+    for (i = 0; i < n_unknowns; i++)
+        *slot(find_var(m, unknowns[i]), I->dx, I->du, I->dp, I->dxdot, I->dy) += seed[i];
+    args[0] = &I->t; args[1] = I->x; args[2] = I->u; args[3] = I->p; args[4] = I->z;
+    args[5] = I->dxdot; args[6] = I->dy;
+    res[0] = I->bx; res[1] = I->bu; res[2] = I->bp;
+    if (call(I, &m->adj, args, 7, res, 3)) {
+        fm_log(I, FM_ERROR, "%s: the adjoint derivative could not be evaluated at t = %g", func, I->t);
+        return FM_ERROR;
+    }
+    for (i = 0; i < n_knowns; i++) {
+        const fm_variable *v = find_var(m, knowns[i]);
+        sensitivity[i] = *slot(v, I->bx, I->bu, I->bp, NULL, NULL) + *slot(v, I->dx, I->du, I->dp, NULL, NULL);
+        if (!isfinite(sensitivity[i])) {
+            fm_log(I, FM_ERROR, "%s: the adjoint sensitivity of %s is not finite at t = %g", func, v->name, I->t);
+            return FM_ERROR;
+        }
+    }
+    return st;
+}
+
+/* ======================================================================== */
+/* FMU state                                                                */
+/* ======================================================================== */
+
+static size_t state_doubles(const fm_model *m) {
+    return 1 + 2u * m->nx + m->nu + m->np + m->nz + m->ny + 2u * FM_SOLVER_COUNT + 5;
+}
+
+static void move_d(double *b, size_t *k, double *v, int n, int save) {
+    if (save) memcpy(b + *k, v, (size_t)n * sizeof(double));
+    else memcpy(v, b + *k, (size_t)n * sizeof(double));
+    *k += (size_t)n;
+}
+
+static void move_i(double *b, size_t *k, int *v, int n, int save) {
+    int i;
+    for (i = 0; i < n; i++, (*k)++) {
+        if (save) b[*k] = (double)v[i]; else v[i] = (int)b[*k];
+    }
+}
+
+/* Copy the numeric state of I into b (save = 1) or back (save = 0). */
+static void transfer(fm_instance *I, double *b, int save) {
+    const fm_model *m = I->m;
+    size_t k = 0;
+    move_d(b, &k, &I->t, 1, save);
+    move_d(b, &k, I->x, m->nx, save);
+    move_d(b, &k, I->u, m->nu, save);
+    move_d(b, &k, I->p, m->np, save);
+    move_d(b, &k, I->z, m->nz, save);
+    move_d(b, &k, I->xdot, m->nx, save);
+    move_d(b, &k, I->y, m->ny, save);
+    move_d(b, &k, I->s, FM_SOLVER_COUNT, save);
+    move_d(b, &k, &I->h_next, 1, save);
+    move_d(b, &k, &I->last_ok_time, 1, save);
+    move_i(b, &k, &I->state, 1, save);
+    move_i(b, &k, &I->dirty, 1, save);
+    move_i(b, &k, &I->last_step_status, 1, save);
+    move_i(b, &k, I->solver_set, FM_SOLVER_COUNT, save);
+}
+
+static const fm_fmu_state *valid_state(fm_instance *I, const char *func, const void *state) {
+    const fm_fmu_state *S = (const fm_fmu_state *)state;
+    if (!S) {
+        fm_log(I, FM_ERROR, "%s: FMU state is NULL", func);
+        return NULL;
+    }
+    if (memcmp(S->magic, "FMSTATE", 8) != 0 || S->model != I->m || S->n != state_doubles(I->m)) {
+        fm_log(I, FM_ERROR, "%s: FMU state was not created by this model (%s)", func, I->m->name);
+        return NULL;
+    }
+    if (S->type != (int)I->type) {
+        fm_log(I, FM_ERROR, "%s: FMU state is from a %s instance, this is %s", func,
+               S->type == FM_MODEL_EXCHANGE ? "Model Exchange" : "Co-Simulation",
+               I->type == FM_MODEL_EXCHANGE ? "Model Exchange" : "Co-Simulation");
+        return NULL;
+    }
+    return S;
+}
+
+static fm_fmu_state *new_state(fm_instance *I, const char *func) {
+    size_t n = state_doubles(I->m);
+    fm_fmu_state *S = (fm_fmu_state *)fm_alloc(&I->cb, 1, sizeof(fm_fmu_state) + n * sizeof(double));
+    if (!S) {
+        fm_log(I, FM_ERROR, "%s: out of memory", func);
+        return NULL;
+    }
+    memcpy(S->magic, "FMSTATE", 8);
+    S->model = I->m;
+    S->fmi = I->fmi;
+    S->type = (int)I->type;
+    S->n = n;
+    return S;
+}
+
+fm_status fm_get_fmu_state(fm_instance *I, const char *func, void **state) {
+    fm_fmu_state *S = (fm_fmu_state *)*state;
+    if (S && !valid_state(I, func, S)) return FM_ERROR;
+    if (!S && !(S = new_state(I, func))) return FM_ERROR;
+    transfer(I, S->v, 1);
+    *state = S;
+    return FM_OK;
+}
+
+fm_status fm_set_fmu_state(fm_instance *I, const char *func, const void *state) {
+    const fm_fmu_state *S = valid_state(I, func, state);
+    if (!S) return FM_ERROR;
+    transfer(I, (double *)S->v, 0);   /* transfer only reads when save == 0 */
+    return FM_OK;
+}
+
+fm_status fm_free_fmu_state(fm_instance *I, const char *func, void **state) {
+    if (!*state) return FM_OK;
+    if (!valid_state(I, func, *state)) return FM_ERROR;
+    fm_dealloc(&I->cb, *state);
+    *state = NULL;
+    return FM_OK;
+}
+
+static size_t serial_size(const fm_model *m) {
+    return sizeof(fm_serial_header) + strlen(m->name) + strlen(m->token) + state_doubles(m) * sizeof(double);
+}
+
+fm_status fm_serialized_size(fm_instance *I, const char *func, const void *state, size_t *size) {
+    if (!valid_state(I, func, state)) return FM_ERROR;
+    *size = serial_size(I->m);
+    return FM_OK;
+}
+
+fm_status fm_serialize(fm_instance *I, const char *func, const void *state, unsigned char buffer[],
+                       size_t size) {
+    const fm_model *m = I->m;
+    const fm_fmu_state *S = valid_state(I, func, state);
+    fm_serial_header h;
+    size_t off = 0;
+    if (!S) return FM_ERROR;
+    if (size != serial_size(m)) {
+        fm_log(I, FM_ERROR, "%s: buffer has %zu bytes, the serialized state needs %zu", func, size, serial_size(m));
+        return FM_ERROR;
+    }
+    memset(&h, 0, sizeof h);
+    memcpy(h.magic, "FMSTATE", 8);
+    h.version = FM_STATE_VERSION;
+    h.fmi = (uint32_t)I->fmi; h.type = (uint32_t)S->type;
+    h.nx = (uint32_t)m->nx; h.nu = (uint32_t)m->nu; h.np = (uint32_t)m->np;
+    h.nz = (uint32_t)m->nz; h.ny = (uint32_t)m->ny; h.ns = FM_SOLVER_COUNT;
+    h.nd = (uint32_t)S->n;
+    h.name_len = (uint32_t)strlen(m->name);
+    h.token_len = (uint32_t)strlen(m->token);
+    memcpy(buffer, &h, sizeof h); off += sizeof h;
+    memcpy(buffer + off, m->name, h.name_len); off += h.name_len;
+    memcpy(buffer + off, m->token, h.token_len); off += h.token_len;
+    memcpy(buffer + off, S->v, S->n * sizeof(double));
+    return FM_OK;
+}
+
+fm_status fm_deserialize(fm_instance *I, const char *func, const unsigned char buffer[], size_t size,
+                         void **state) {
+    const fm_model *m = I->m;
+    fm_serial_header h;
+    const char *name, *token;
+    fm_fmu_state *S;
+    if (size < sizeof h) {
+        fm_log(I, FM_ERROR, "%s: %zu bytes are too few for a serialized state", func, size);
+        return FM_ERROR;
+    }
+    memcpy(&h, buffer, sizeof h);
+    if (memcmp(h.magic, "FMSTATE", 8) != 0 || h.version != FM_STATE_VERSION) {
+        fm_log(I, FM_ERROR, "%s: not a serialized state of format FMSTATE version %d", func, FM_STATE_VERSION);
+        return FM_ERROR;
+    }
+    if (sizeof h + (size_t)h.name_len + h.token_len > size) {
+        fm_log(I, FM_ERROR, "%s: serialized state is truncated (%zu bytes)", func, size);
+        return FM_ERROR;
+    }
+    name = (const char *)buffer + sizeof h;
+    token = name + h.name_len;
+    if (h.name_len != strlen(m->name) || memcmp(name, m->name, h.name_len) != 0 ||
+        h.token_len != strlen(m->token) || memcmp(token, m->token, h.token_len) != 0 ||
+        h.nx != (uint32_t)m->nx || h.nu != (uint32_t)m->nu || h.np != (uint32_t)m->np ||
+        h.nz != (uint32_t)m->nz || h.ny != (uint32_t)m->ny || h.ns != FM_SOLVER_COUNT ||
+        h.nd != state_doubles(m)) {
+        fm_log(I, FM_ERROR, "%s: serialized state is for model %.*s token %.*s (nx %u, nu %u, np %u, nz %u, "
+               "ny %u), this is %s token %s (nx %d, nu %d, np %d, nz %d, ny %d)", func,
+               (int)h.name_len, name, (int)h.token_len, token, h.nx, h.nu, h.np, h.nz, h.ny,
+               m->name, m->token, m->nx, m->nu, m->np, m->nz, m->ny);
+        return FM_ERROR;
+    }
+    if (h.type != (uint32_t)I->type) {
+        fm_log(I, FM_ERROR, "%s: serialized state is from a %s instance", func,
+               h.type == FM_MODEL_EXCHANGE ? "Model Exchange" : "Co-Simulation");
+        return FM_ERROR;
+    }
+    if (size != serial_size(m)) {
+        fm_log(I, FM_ERROR, "%s: serialized state has %zu bytes, expected %zu", func, size, serial_size(m));
+        return FM_ERROR;
+    }
+    if (!(S = new_state(I, func))) return FM_ERROR;
+    memcpy(S->v, buffer + sizeof h + h.name_len + h.token_len, S->n * sizeof(double));
+    *state = S;
+    return FM_OK;
+}
