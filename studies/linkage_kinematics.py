@@ -70,7 +70,7 @@ def _figures(out, res, tables, scaled):
     ax.set_xlabel("X (mm)")
     ax.set_ylabel("Y (mm)")
     ax.set_title("Fig. 7: trajectories of points 1, 2, 3 (A at the origin)")
-    ax.legend(fontsize=7, loc="lower left")
+    ax.legend(fontsize=7, loc="upper right")
     fig.tight_layout()
     fig.savefig(out / "fig7_trajectories.png", dpi=120)
     plt.close(fig)
@@ -157,12 +157,21 @@ def main(out_dir, fmu_dir="fmu"):
         metrics["stated_geometry_max_abs_error_table2_mm"] = stated_err
         stated_note = (f"Simulated with the stated dimensions, the points miss Table 2 by up to "
                        f"{stated_err:.1f} mm.")
-    except SimulationError as e:
+    except (SimulationError, ValueError) as e:
         metrics["stated_geometry_max_abs_error_table2_mm"] = None
-        stated_note = f"With the stated dimensions the linkage does not assemble from the Table 2 start: {e}"
+        sg = linkage.PAPER_STATED_GEOMETRY_MM
+        degenerate = abs(sg["L12"] + sg["L23"] - sg["L13"]) < 1e-12
+        stated_note = ("The stated dimensions cannot even be simulated: "
+                       + ("L12 + L23 = L13, so the 'triangle' 1-2-3 is a straight line, and "
+                          if degenerate else "")
+                       + "Newton continuation from the Table 2 configuration fails to assemble it "
+                       + f"({str(e).split('constraint ', 1)[-1]}).")
 
     tip0 = float(math.hypot(tables[2][1]["X3"][0], tables[2][1]["Y3"][0]))
     metrics["tip_distance_from_A_at_start_mm"] = tip0
+    # the crank angle implied by point 1 of each table row, beside the printed alpha
+    implied = np.arctan2(tables[2][1]["Y1"] - ident["YA"], tables[2][1]["X1"] - ident["XA"])
+    metrics["alpha_implied_by_point1_rad"] = [float(a) for a in implied]
     # tip-speed drop (paper: 16.4 %, 40.23 -> 33.63 mm/s)
     v0, v1 = float(ref["V3"][0] * 1e3), float(ref["V3"][-1] * 1e3)
     metrics["tip_speed_mm_s"] = {"start": v0, "end": v1, "drop_percent": 100 * (v0 - v1) / v0}
@@ -217,6 +226,13 @@ def main(out_dir, fmu_dir="fmu"):
           f"for; with the stated lengths the tip can be at most L1 + L13 = 70 mm from A. "
           + stated_note, "",
           "## Tables 2-4: the paper beside our values", "",
+          "The remaining deviations (a few micrometres) are consistent with the print precision "
+          "of the paper's crank angle: the angle of point 1 in Table 2 is "
+          + ", ".join(f"{a:.5f}" for a in implied)
+          + " rad at the five instants, against the printed (and here simulated) "
+          + ", ".join(f"{a:.4f}" for a in tables[2][1]["alpha_rad"]) + " rad; an angle error of "
+          f"{abs(implied[0] - linkage.ALPHA0) * 1e3:.3f} mrad moves point 1 by "
+          f"{abs(implied[0] - linkage.ALPHA0) * ident['L1']:.4f} mm.", "",
           "Largest absolute deviation from the paper per table and source "
           "(the paper prints 4 decimals):", "",
           "| source | Table 2 (mm) | Table 3 (mm/s) | Table 4 (mm/s2) | max deviation from the CasADi model, positions (m) |",
