@@ -119,10 +119,11 @@ def main(argv=None):
     handlers = {"build": cmd_build, "validate": cmd_validate, "study": cmd_study, "all": cmd_all}
     from .export.fmu.builder import BuildError
     from .model import ModelDefinitionError
+    from .fmurun import FmuNotFoundError
     from .simulate import SimulationError
     try:
         return handlers[args.command](args)
-    except UserError as e:
+    except (UserError, FmuNotFoundError) as e:
         print(f"fingersim: error: {e}", file=sys.stderr)
         return 2
     except (BuildError, ModelDefinitionError, SimulationError, FileNotFoundError) as e:
