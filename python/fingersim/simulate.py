@@ -42,16 +42,16 @@ class Simulator:
             p[k] = float(v)
         self.p = np.array([p[n] for n in names], dtype=float)
         self.u_names = [v.name for v in model.inputs]
+        self.xd = np.array(model.defaults()["xd"], dtype=float)
         self.nx, self.nz = len(model.states), len(model.implicits)
         self.z = np.array(model.defaults()["z"], dtype=float)
-        self.xd = np.array(model.defaults()["xd"], dtype=float)
         self.rtol, self.atol = rtol, atol
-        t, x, u, pp, z = (ca.SX.sym(n, k) for n, k in
-                          (("t", 1), ("x", self.nx), ("u", len(self.u_names)), ("p", len(self.p)),
-                           ("z", self.nz)))
+        t, x, u, pp, z, xd = (ca.SX.sym(n, k) for n, k in
+                              (("t", 1), ("x", self.nx), ("u", len(self.u_names)), ("p", len(self.p)),
+                               ("z", self.nz), ("xd", len(self.xd))))
         if self.nz:
-            r = self.fun["resid"](t, x, u, pp, z, ca.SX(0, 1))
-            g = ca.Function("g", [z, ca.vertcat(t, x, u, pp)], [r])
+            r = self.fun["resid"](t, x, u, pp, z, xd)
+            g = ca.Function("g", [z, ca.vertcat(t, x, u, pp, xd)], [r])
             self._root = ca.rootfinder("root", "newton", g,
                                        {"abstol": model.newton_tolerance, "max_iter": 50,
                                         "error_on_fail": False})
@@ -65,27 +65,29 @@ class Simulator:
         x = ca.MX.sym("x", self.nx)
         t = ca.MX.sym("t")
         # time scaled to s in [0, 1] over one interval of length h = pv[1]
-        pv = ca.MX.sym("pv", 2 + len(self.u_names) + len(self.p) + self.nz)
+        nu, npar, nxd = len(self.u_names), len(self.p), len(self.xd)
+        pv = ca.MX.sym("pv", 2 + nu + npar + self.nz + nxd)
         t0, h = pv[0], pv[1]
-        u = pv[2:2 + len(self.u_names)]
-        p = pv[2 + len(self.u_names):2 + len(self.u_names) + len(self.p)]
-        zg = pv[2 + len(self.u_names) + len(self.p):]
+        u = pv[2:2 + nu]
+        p = pv[2 + nu:2 + nu + npar]
+        zg = pv[2 + nu + npar:2 + nu + npar + self.nz]
+        xd = pv[2 + nu + npar + self.nz:]
         if self.nz:
-            z = self._root(zg, ca.vertcat(t0 + h * t, x, u, p))
+            z = self._root(zg, ca.vertcat(t0 + h * t, x, u, p, xd))
         else:
             z = ca.MX(0, 1)
-        xdot = h * self.fun["ode"](t0 + h * t, x, u, p, z, ca.MX(0, 1))
+        xdot = h * self.fun["ode"](t0 + h * t, x, u, p, z, xd)
         nominal = np.array([v.nominal for v in m.states])
         self._integ = ca.integrator("F", "cvodes", {"x": x, "t": t, "p": pv, "ode": xdot}, 0.0, 1.0,
                                     {"reltol": self.rtol, "abstol": float(self.atol * nominal.min()),
                                      "max_num_steps": 100000})
 
     def _step(self, t0, x0, u, h):
-        res = self._integ(x0=x0, p=np.concatenate([[t0, h], u, self.p, self.z]))
+        res = self._integ(x0=x0, p=np.concatenate([[t0, h], u, self.p, self.z, self.xd]))
         return np.array(res["xf"]).ravel()
 
     def _newton(self, t, x, u, p, guess):
-        z = np.array(self._root(guess, np.concatenate([[t], x, u, p]))).ravel()
+        z = np.array(self._root(guess, np.concatenate([[t], x, u, p, self.xd]))).ravel()
         r = np.array(self.fun["resid"](t, x, u, p, z, self.xd)).ravel()
         ok = bool(np.all(np.isfinite(z)) and np.all(np.isfinite(r)) and np.max(np.abs(r)) <= 1e-9)
         return z, r, ok
@@ -163,12 +165,25 @@ class Simulator:
 
         names = ["time"] + [v.name for v in m.states] + [v.name for v in m.outputs]
         out = np.zeros(len(times), dtype=[(n, float) for n in names])
+        self.xd = np.array(m.defaults()["xd"], dtype=float)
         u = u_at(times[0])
         x = self.initial_state(times[0], u)
+        ts = m.sample_period
+        if len(self.xd):
+            # every sample instant t0 + k Ts must be a grid point
+            kk = (times - times[0]) / ts
+            on = np.abs(kk - np.round(kk)) < 1e-9 * np.maximum(1.0, kk)
+            expected = int(np.floor((times[-1] - times[0]) / ts + 1e-9)) + 1
+            if np.count_nonzero(on) != expected:
+                raise ValueError(f"{m.name}: the grid must contain every sample instant "
+                                 f"(sample period {ts:g} s)")
         for k, t in enumerate(times):
             u = u_at(t)
-            y, _, _ = self.evaluate(t, x, u)
+            y, _, z = self.evaluate(t, x, u)
             out[k] = (t, *x, *y)
+            if len(self.xd) and on[k]:
+                # sample: outputs above used the held xd; now xd(k+1) = h(..., xd(k))
+                self.xd = np.array(self.fun["update"](t, x, u, self.p, z, self.xd)).ravel()
             if k + 1 < len(times) and self.nx:
                 x = self._step(t, x, u, times[k + 1] - t)
         return out
