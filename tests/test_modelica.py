@@ -9,7 +9,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-rumoca = pytest.importorskip("rumoca")
+import rumoca  # noqa: E402  (a test dependency: installed by `make test`)
 
 from fingersim.export import modelica as mo  # noqa: E402
 from fingersim.model import Model  # noqa: E402

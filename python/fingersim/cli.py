@@ -85,6 +85,13 @@ def cmd_study(args):
     return 0
 
 
+def cmd_modelica(args):
+    from .export.modelica import write_package
+    written = write_package(Path(args.out))
+    _progress(f"wrote {len(written)} files under {Path(args.out) / 'FingerSim'}")
+    return 0
+
+
 def cmd_all(args):
     cmd_build(argparse.Namespace(model=None, fmi=[2, 3], out=args.fmu_dir))
     rc = cmd_validate(argparse.Namespace(dir=args.fmu_dir))
@@ -100,6 +107,8 @@ def parser():
     b.add_argument("--model", action="append", help="only this model (repeatable)")
     b.add_argument("--fmi", type=int, action="append", choices=(2, 3), help="FMI version (default both)")
     b.add_argument("--out", default="fmu", help="output folder (default fmu)")
+    mo = sub.add_parser("modelica", help="regenerate the Modelica package modelica/FingerSim")
+    mo.add_argument("--out", default=str(repo_root() / "modelica"), help="folder that holds FingerSim/")
     v = sub.add_parser("validate", help="validate every built FMU with fmpy")
     v.add_argument("--dir", default="fmu")
     s = sub.add_parser("study", help="run a study (or all) into results/NAME/")
@@ -116,7 +125,8 @@ def main(argv=None):
     args = parser().parse_args(argv)
     if getattr(args, "fmi", 1) is None:
         args.fmi = [2, 3]
-    handlers = {"build": cmd_build, "validate": cmd_validate, "study": cmd_study, "all": cmd_all}
+    handlers = {"build": cmd_build, "validate": cmd_validate, "study": cmd_study, "all": cmd_all,
+                "modelica": cmd_modelica}
     from .export.fmu.builder import BuildError
     from .model import ModelDefinitionError
     from .fmurun import FmuNotFoundError

@@ -1,0 +1,74 @@
+"""Signal sources for the examples: small models whose outputs are
+expressions of time and parameters (no inputs).
+
+They are model definitions like any other (:class:`fingersim.model.Model`),
+so the Modelica exporter writes them as blocks of ``FingerSim.Sources`` and
+the tests evaluate the very same expressions with CasADi. They are not in
+:data:`fingersim.models.MODELS` (no FMUs are built for them).
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+
+from ..model import Model
+
+__all__ = ["constant_source", "noload_motion_law", "NOLOAD_RANGE_DEG", "NOLOAD_CYCLES_PER_10S"]
+
+#: flexion ranges of the no-load test (Chen Chen et al. 2013, Section 6), deg: MCP, PIP, DIP
+NOLOAD_RANGE_DEG = (85.0, 105.0, 70.0)
+#: mean number of no-load cycles in 10 s of the men (Table 9)
+NOLOAD_CYCLES_PER_10S = 26.1
+
+
+def constant_source(name, description, signals):
+    """A source of constant signals, one tunable parameter ``k_<signal>`` each.
+
+    Parameters
+    ----------
+    name, description : str
+    signals : sequence of tuples
+        ``(signal name, value, unit, description, display unit or None)``.
+    """
+    m = Model(name, description, documentation=(
+        "Constant signals; each output equals its parameter k_<output>."))
+    for sig, value, unit, desc, disp in signals:
+        k = m.add_parameter("k_" + sig, value, unit, f"value of {sig}", display_unit=disp, tunable=True)
+        m.add_output(sig, k, unit, desc, display_unit=disp)
+    return m.validate()
+
+
+def noload_motion_law(joints=("mcp", "pip", "dip"), range_deg=NOLOAD_RANGE_DEG,
+                      t1=10.0 / NOLOAD_CYCLES_PER_10S):
+    """The no-load flexion motion law ``theta_j = (D_j/2) (cos(pi t / t1) - 1)``.
+
+    Flexion is negative: each joint moves from 0 (extended) to ``-D_j`` at
+    ``t = t1``. The rates and accelerations are the time derivatives of the
+    angles by automatic differentiation.
+    """
+    m = Model("NoLoadMotion",
+              "No-load flexion motion law theta_j = (D_j/2)(cos(pi time/t1) - 1) with its derivatives",
+              stop_time=t1, documentation=(
+                  "The motion of the no-load test (Chen Chen et al. 2013, Section 6): every joint\n"
+                  "flexes from the extended finger (0) to -D_j in t1 with a cosine law, so that the\n"
+                  "rate is zero at both ends. Rates and accelerations are derived by automatic\n"
+                  "differentiation of the angles with respect to time."))
+    t1s = m.add_parameter("t1", t1, "s", "duration of the flexion", min=0.0)
+    m.add_assertion(t1s > 0, "t1 must be positive")
+    angles = []
+    for j, d in zip(joints, range_deg):
+        D = m.add_parameter("D_" + j, math.radians(d), "rad", f"flexion range of the {j.upper()} joint",
+                            display_unit="deg")
+        angles.append((j, D / 2 * (ca.cos(math.pi * m.t / t1s) - 1)))
+    for j, th in angles:
+        m.add_output("theta_" + j, th, "rad", f"{j.upper()} joint angle (flexion negative)",
+                     display_unit="deg")
+    for j, th in angles:
+        m.add_output("omega_" + j, ca.jacobian(th, m.t), "rad/s", f"{j.upper()} joint rate",
+                     display_unit="deg/s")
+    for j, th in angles:
+        m.add_output("domega_" + j, ca.jacobian(ca.jacobian(th, m.t), m.t), "rad/s2",
+                     f"{j.upper()} joint acceleration", display_unit="deg/s2")
+    return m.validate()
