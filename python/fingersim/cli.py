@@ -10,7 +10,7 @@ from pathlib import Path
 
 __all__ = ["main", "UserError", "STUDIES", "repo_root"]
 
-STUDIES = ("linkage_kinematics",)
+STUDIES = ("linkage_kinematics", "finger_dynamics", "fmu_benchmark")
 
 
 class UserError(Exception):

@@ -1,0 +1,123 @@
+"""Study fmu_benchmark: cost of the generated FMUs, as ratios against baselines
+run side by side in the same process.
+
+For every model with a Co-Simulation FMU, three ways of advancing the same
+default experiment are timed back to back, each repeated and the median
+taken:
+
+* ``fmu_cs``: the FMI 3 CS FMU through fmpy's low-level API (doStep + reading
+  every output each step): what an importer pays;
+* ``fmpy_overhead``: the same loop with the same number of fmpy calls on the
+  same FMU, but doStep replaced by a cheap fmi3GetFloat64 of one value: the
+  Python/ctypes cost that is not the FMU's;
+* ``casadi_direct``: the model definition evaluated directly by CasADi from
+  Python (one output evaluation per step, through ``Function.__call__``),
+  the obvious alternative to an FMU for a Python user.
+
+The report gives microseconds per step and the ratios
+``fmu_cs / casadi_direct`` and ``(fmu_cs - fmpy_overhead)`` (the FMU's own
+cost). Timings are wall-clock on the machine that runs the study; the
+ratios, not the absolute numbers, are what carries over.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fingersim.fmurun import fmu_path
+from fingersim.models import MODELS
+
+REPEATS = 5
+STEPS = 2000
+
+
+def _fmu3_slave(path):
+    from fmpy import extract, read_model_description
+    from fmpy.fmi3 import FMU3Slave
+    md = read_model_description(str(path))
+    d = extract(str(path))
+    fmu = FMU3Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="bench")
+    fmu.instantiate()
+    return md, fmu
+
+
+def _time_fmu(path, steps, h):
+    md, fmu = _fmu3_slave(path)
+    outs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+    fmu.enterInitializationMode(startTime=0.0)
+    fmu.exitInitializationMode()
+    t = 0.0
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        fmu.doStep(t, h)
+        fmu.getFloat64(outs)
+        t += h
+    dt_step = (time.perf_counter() - t0) / steps
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        fmu.getFloat64(outs[:1])
+        fmu.getFloat64(outs)
+    dt_over = (time.perf_counter() - t0) / steps
+    fmu.terminate()
+    fmu.freeInstance()
+    return dt_step, dt_over
+
+
+def _time_casadi(model, steps):
+    f = model.functions()["out"]
+    d = model.defaults()
+    x = np.array([0.0] * len(model.states))
+    args = (0.0, x, np.array(d["u"]), np.array(d["p"]), np.array(d["z"]), np.array(d["xd"]))
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        f(*args)
+    return (time.perf_counter() - t0) / steps
+
+
+def main(out_dir, fmu_dir="fmu"):
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = {}
+    for name, builder in MODELS.items():
+        model = builder()
+        path = fmu_path(fmu_dir, name, 3)
+        h = model.step_size
+        fm, ov, ca_ = [], [], []
+        for _ in range(REPEATS):
+            a, b = _time_fmu(path, STEPS, h)
+            fm.append(a)
+            ov.append(b)
+            ca_.append(_time_casadi(model, STEPS))
+        r = {"step_s": h, "fmu_cs_us": 1e6 * float(np.median(fm)),
+             "fmpy_overhead_us": 1e6 * float(np.median(ov)),
+             "casadi_direct_us": 1e6 * float(np.median(ca_))}
+        r["fmu_own_us"] = max(r["fmu_cs_us"] - r["fmpy_overhead_us"], 0.0)
+        r["ratio_fmu_to_casadi"] = r["fmu_cs_us"] / r["casadi_direct_us"]
+        r["ratio_fmu_own_to_casadi"] = r["fmu_own_us"] / r["casadi_direct_us"]
+        rows[name] = r
+    (out / "metrics.json").write_text(json.dumps(rows, indent=2))
+    L = ["# Study fmu_benchmark", "", __doc__.split("\n", 1)[1].strip(), "",
+         f"{STEPS} steps per run, median of {REPEATS} runs, FMI 3 Co-Simulation.", "",
+         "| model | step (s) | FMU doStep + outputs (us) | fmpy call overhead (us) | FMU own cost (us) | "
+         "CasADi direct, outputs only (us) | FMU / CasADi | FMU own / CasADi |",
+         "|---|---|---|---|---|---|---|---|"]
+    for name, r in rows.items():
+        L.append(f"| {name} | {r['step_s']:g} | {r['fmu_cs_us']:.1f} | {r['fmpy_overhead_us']:.1f} | "
+                 f"{r['fmu_own_us']:.1f} | {r['casadi_direct_us']:.1f} | {r['ratio_fmu_to_casadi']:.2f} | "
+                 f"{r['ratio_fmu_own_to_casadi']:.2f} |")
+    L += ["", "The FMU step integrates the states over the step (adaptive Dormand-Prince) and solves "
+          "the implicit unknowns at every stage, so it does more work than one CasADi output "
+          "evaluation; a ratio below 1 means the compiled step is cheaper than calling the "
+          "model from Python even so.", ""]
+    (out / "report.md").write_text("\n".join(L))
+    return rows
+
+
+if __name__ == "__main__":
+    import sys
+    main(sys.argv[1] if len(sys.argv) > 1 else "results/fmu_benchmark")
