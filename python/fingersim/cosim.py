@@ -1,0 +1,1188 @@
+"""Co-simulation master: FMUs and Python blocks connected by variable name.
+
+A :class:`System` holds Co-Simulation FMUs (FMI 2.0 or 3.0, driven through
+fmpy's low-level ``FMU2Slave`` / ``FMU3Slave`` classes) and Python blocks,
+connected output to input by name (``"Instance.variable"``). :meth:`System.run`
+advances them with a fixed communication step ``h``:
+
+1. at each communication point ``t_k = start + k h`` the outputs are
+   propagated to the connected inputs in an order that respects direct
+   feedthrough (taken from each FMU's ``<ModelStructure><Outputs>``
+   dependencies and from each block's ``feedthrough`` flag), so a chain
+   ``A.y -> B.u`` (B feedthrough) ``B.y -> C.u`` hands C the value B computes
+   from ``A.y(t_k)`` at the same point: there is no spurious delay;
+2. every connected signal (both ends) and every requested extra variable is
+   recorded at ``t_k``;
+3. all FMUs step from ``t_k`` to ``t_k + h`` and every block's ``step`` is
+   called (Jacobi: all inputs are set before any component steps). Inputs are
+   held constant over the step.
+
+A cycle of feedthrough connections (an algebraic loop) is an error naming the
+cycle, unless one of its connections is marked ``delay=True``: that input then
+receives the source value of the previous communication point (at the start
+time, the input's start value).
+
+:meth:`System.to_ssp` writes the same FMU-only system as an SSP 1.0 archive
+that ``fmpy.ssp.simulation.simulate_ssp`` runs; :func:`run_ssp` runs it with
+the archive's start values and experiment. fmpy's SSP simulator (0.3.x) uses
+a simpler scheme than this master; the differences are listed in
+:func:`run_ssp` together with the exact correspondence of the two results.
+
+Examples
+--------
+>>> sys = System()                                            # doctest: +SKIP
+>>> sys.add_fmu("finger", "fmu/fmi2/UnderactuatedFinger.fmu")  # doctest: +SKIP
+>>> sys.add_block("rate", lambda t, u: {"w": -0.4}, outputs=["w"])  # doctest: +SKIP
+>>> sys.connect("rate.w", "finger.omega")                     # doctest: +SKIP
+>>> res = sys.run(2.4, 1e-3, record=["finger.X3"])            # doctest: +SKIP
+>>> res["finger.X3"][-1]                                      # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import shutil
+import tempfile
+import weakref
+import zipfile
+from collections import deque
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+__all__ = [
+    "System", "run_ssp", "write_csv",
+    "CosimError", "UnknownComponentError", "UnknownVariableError", "InvalidConnectionError",
+    "AlgebraicLoopError", "ExperimentError", "BlockError", "NonFiniteError", "FMUError",
+    "SSPExportError",
+]
+
+_PROGRESS_MIN_STEPS = 1000
+_SSP_ANNOTATION = "org.fingersim.cosim"
+_SSP_NS = "http://fingersim.org/cosim"
+_START_VALUES_SSV = "resources/start_values.ssv"
+
+
+# ============================================================================ errors
+class CosimError(Exception):
+    """Base class of every co-simulation error raised by this module."""
+
+
+class UnknownComponentError(CosimError):
+    """A name refers to an instance that is not in the system."""
+
+
+class UnknownVariableError(CosimError):
+    """A name refers to a variable an instance does not have (or not with that causality)."""
+
+
+class InvalidConnectionError(CosimError):
+    """A connection is not output -> input, or an input is connected twice."""
+
+
+class AlgebraicLoopError(CosimError):
+    """The connections form a cycle of direct feedthrough."""
+
+
+class ExperimentError(CosimError):
+    """Bad experiment settings: step <= 0, stop <= start, non-finite times, ..."""
+
+
+class BlockError(CosimError):
+    """A Python block is badly defined or returned something unusable."""
+
+
+class NonFiniteError(CosimError):
+    """A signal became NaN or infinite during a run."""
+
+
+class FMUError(CosimError):
+    """An FMU call returned Error, Discard or Fatal; the message carries the FMU's log."""
+
+
+class SSPExportError(CosimError):
+    """The system cannot be written as an SSP archive that fmpy can run."""
+
+
+# ============================================================================ helpers
+def _split(name):
+    """Split ``"Inst.var"`` at the first dot (variable names may hold dots)."""
+    if not isinstance(name, str) or "." not in name:
+        raise UnknownVariableError(f"{name!r} is not of the form 'Instance.variable'")
+    inst, var = name.split(".", 1)
+    if not inst or not var:
+        raise UnknownVariableError(f"{name!r} is not of the form 'Instance.variable'")
+    return inst, var
+
+
+def _finite(value, what):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ExperimentError(f"{what} must be a number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise ExperimentError(f"{what} must be finite, got {v!r}")
+    return v
+
+
+def _listing(names, limit=40):
+    names = list(names)
+    text = ", ".join(names[:limit])
+    if len(names) > limit:
+        text += f", ... ({len(names)} in all)"
+    return text or "none"
+
+
+# ============================================================================ components
+class _FMU:
+    """One Co-Simulation FMU of a system (description only; instances live in a run)."""
+
+    kind = "FMU"
+
+    def __init__(self, name, path, start_values):
+        from fmpy import extract, read_model_description
+
+        self.name = name
+        self.path = os.fspath(path)
+        if not os.path.isfile(self.path):
+            raise CosimError(f"{name}: no FMU at {self.path}")
+        try:
+            md = read_model_description(self.path, validate=False)
+        except Exception as e:  # fmpy raises plain Exception / lxml / zipfile errors
+            raise CosimError(f"{name}: cannot read the modelDescription of {self.path}: {e}") from None
+        if md.coSimulation is None:
+            raise CosimError(f"{name}: {self.path} has no Co-Simulation interface "
+                             "(this master drives Co-Simulation FMUs only)")
+        self.md = md
+        self.version = int(md.fmiVersion.split(".")[0])
+        if self.version not in (2, 3):
+            raise CosimError(f"{name}: FMI {md.fmiVersion} is not supported (FMI 2.0 and 3.0 are)")
+        self.model = md.modelName
+        self.real_type = "Real" if self.version == 2 else "Float64"
+        self.vars = {v.name: v for v in md.modelVariables}
+        self.inputs = [v.name for v in md.modelVariables if v.causality == "input"]
+        self.outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+        # direct feedthrough: output -> the inputs it depends on
+        all_inputs = set(self.inputs)
+        self.feedthrough = {o: set(all_inputs) for o in self.outputs}   # default: depends on all
+        for u in md.outputs:
+            if u.dependencies is not None:
+                self.feedthrough[u.variable.name] = {d.name for d in u.dependencies
+                                                     if d.causality == "input"}
+        self.start_values = {}
+        for k, v in (start_values or {}).items():
+            var = self.variable(k)
+            if var.causality not in ("parameter", "input") or var.variability == "constant":
+                raise UnknownVariableError(
+                    f"{name}: cannot set a start value for {k!r} (causality {var.causality}, "
+                    f"variability {var.variability}); start values go to parameters and inputs")
+            self.start_values[k] = _finite(v, f"start value of {name}.{k}")
+        self.tmp = tempfile.mkdtemp(prefix=f"fingersim_cosim_{name}_")
+        self._cleanup = weakref.finalize(self, shutil.rmtree, self.tmp, True)
+        self.unzipdir = extract(self.path, self.tmp)
+
+    # ---------------------------------------------------------------- names
+    def describe(self):
+        return f"{self.name} ({self.model})" if self.model != self.name else self.name
+
+
+    def variable(self, var):
+        v = self.vars.get(var)
+        if v is None:
+            raise UnknownVariableError(f"no variable {var!r} in {self.describe()}; "
+                                       f"outputs: {_listing(self.outputs)}; "
+                                       f"inputs: {_listing(self.inputs)}")
+        if v.type != self.real_type:
+            raise UnknownVariableError(f"{self.name}.{var} is of type {v.type}; this master "
+                                       f"connects and records {self.real_type} variables only")
+        return v
+
+    def check_port(self, var, role):
+        """``role`` is 'output' or 'input'; raise a clear error if ``var`` is not one."""
+        v = self.vars.get(var)
+        ports = self.outputs if role == "output" else self.inputs
+        if v is None:
+            raise UnknownVariableError(f"no {role} {var!r} in {self.describe()}; "
+                                       f"its {role}s: {_listing(ports)}")
+        if v.causality != role:
+            hint = ("a connection starts at an output" if role == "output"
+                    else "a connection ends at an input")
+            raise InvalidConnectionError(
+                f"{self.name}.{var} is {'an' if v.causality[0] in 'aeiou' else 'a'} {v.causality}: "
+                f"{hint} ({role}s of {self.name}: {_listing(ports)})")
+        self.variable(var)  # type check
+
+    def start_of(self, var):
+        if var in self.start_values:
+            return self.start_values[var]
+        s = self.vars[var].start
+        try:
+            return float(s) if s is not None else 0.0
+        except (TypeError, ValueError):
+            return 0.0
+
+
+class _Block:
+    """A Python block: ``fn(t, inputs) -> outputs`` (``fn(t)`` without feedthrough)."""
+
+    kind = "block"
+
+    def __init__(self, name, fn, inputs, outputs, feedthrough, step, start_values):
+        if not callable(fn):
+            raise BlockError(f"block {name}: fn must be callable")
+        if step is not None and not callable(step):
+            raise BlockError(f"block {name}: step must be callable or None")
+        self.name = name
+        self.fn = fn
+        self.step = step
+        self.inputs = [str(n) for n in (inputs or [])]
+        self.outputs = [str(n) for n in (outputs or [])]
+        for group in (self.inputs, self.outputs):
+            if len(set(group)) != len(group):
+                raise BlockError(f"block {name}: duplicate port names in {group}")
+        both = set(self.inputs) & set(self.outputs)
+        if both:
+            raise BlockError(f"block {name}: {sorted(both)} named both input and output")
+        self.feedthrough_flag = bool(feedthrough)
+        self.feedthrough = {o: (set(self.inputs) if feedthrough else set()) for o in self.outputs}
+        self.start_values = {}
+        for k, v in (start_values or {}).items():
+            if k not in self.inputs:
+                raise UnknownVariableError(f"block {name} has no input {k!r} "
+                                           f"(inputs: {_listing(self.inputs)})")
+            self.start_values[k] = _finite(v, f"start value of {name}.{k}")
+
+    def describe(self):
+        return f"block {self.name}"
+
+    def check_port(self, var, role):
+        ports = self.outputs if role == "output" else self.inputs
+        if var in ports:
+            return
+        other = "input" if role == "output" else "output"
+        if var in (self.inputs if role == "output" else self.outputs):
+            hint = ("a connection starts at an output" if role == "output"
+                    else "a connection ends at an input")
+            raise InvalidConnectionError(f"{self.name}.{var} is an {other}: {hint} "
+                                         f"({role}s of block {self.name}: {_listing(ports)})")
+        raise UnknownVariableError(f"no {role} {var!r} in block {self.name} "
+                                   f"({role}s: {_listing(ports)})")
+
+    def variable(self, var):
+        if var not in self.inputs and var not in self.outputs:
+            raise UnknownVariableError(f"no port {var!r} in block {self.name} "
+                                       f"(inputs: {_listing(self.inputs)}; "
+                                       f"outputs: {_listing(self.outputs)})")
+        return var
+
+    def convert(self, y, t):
+        """Turn what ``fn`` returned into a list of floats in ``self.outputs`` order."""
+        n = len(self.outputs)
+        if isinstance(y, dict):
+            try:
+                vals = [y[o] for o in self.outputs]
+            except KeyError as e:
+                raise BlockError(f"block {self.name} returned no value for output {e.args[0]!r} "
+                                 f"at t = {t:g} (outputs: {_listing(self.outputs)})") from None
+        elif n == 1 and np.ndim(y) == 0:
+            vals = [y]
+        else:
+            try:
+                vals = list(y)
+            except TypeError:
+                raise BlockError(f"block {self.name} returned {type(y).__name__} at t = {t:g}; "
+                                 "expected a dict by output name, a sequence, or a number for "
+                                 "a single output") from None
+            if len(vals) != n:
+                raise BlockError(f"block {self.name} returned {len(vals)} values at t = {t:g}, "
+                                 f"expected {n} ({_listing(self.outputs)})")
+        try:
+            return [float(v) for v in vals]
+        except (TypeError, ValueError):
+            raise BlockError(f"block {self.name} returned a non-numeric output at t = {t:g}: "
+                             f"{vals!r}") from None
+
+
+# ============================================================================ FMU instances
+class _Instance:
+    """A live FMU instance for one run, with captured log messages."""
+
+    def __init__(self, comp, log_size=100):
+        self.comp = comp
+        self.logs = deque(maxlen=log_size)
+        md = comp.md
+        kw = dict(guid=md.guid, unzipDirectory=comp.unzipdir,
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=comp.name)
+        self.fmu = None
+        cats = [c.name for c in md.logCategories
+                if any(w in c.name.lower() for w in ("error", "discard", "warning", "fatal"))]
+        if comp.version == 2:
+            from fmpy import fmi2
+            from fmpy.logging import addLoggerProxy
+            self._t = fmi2
+            fmu = fmi2.FMU2Slave(**kw)
+            cb = fmi2.fmi2CallbackFunctions()
+            cb.logger = fmi2.fmi2CallbackLoggerTYPE(self._log2)
+            cb.allocateMemory = fmi2.fmi2CallbackAllocateMemoryTYPE(fmi2.calloc)
+            cb.freeMemory = fmi2.fmi2CallbackFreeMemoryTYPE(fmi2.free)
+            addLoggerProxy(ctypes.byref(cb))
+            self._cb = cb
+            self._instantiate(lambda: fmu.instantiate(callbacks=cb, loggingOn=True))
+            self._get = fmu.fmi2GetReal
+            self._set = fmu.fmi2SetReal
+            self._vrtype, self._valtype = fmi2.fmi2ValueReference, fmi2.fmi2Real
+        else:
+            from fmpy import fmi3
+            self._t = fmi3
+            fmu = fmi3.FMU3Slave(**kw)
+            self._cb = self._log3
+            self._instantiate(lambda: fmu.instantiate(loggingOn=True, logMessage=self._log3))
+            self._vrtype, self._valtype = fmi3.fmi3ValueReference, fmi3.fmi3Float64
+            get3, set3 = fmu.fmi3GetFloat64, fmu.fmi3SetFloat64
+            self._get = lambda c, vr, n, val: get3(c, vr, n, val, n)
+            self._set = lambda c, vr, n, val: set3(c, vr, n, val, n)
+        self.fmu = fmu
+        if cats:
+            try:
+                self.call("setDebugLogging", fmu.setDebugLogging, True, cats)
+            except FMUError:
+                self.free()
+                raise
+
+    # ---------------------------------------------------------------- logging
+    def _log2(self, env, instance, status, category, message):
+        self.logs.append((status, category.decode(errors="replace"), message.decode(errors="replace")))
+
+    def _log3(self, env, status, category, message):
+        self.logs.append((status, category.decode(errors="replace"), message.decode(errors="replace")))
+
+    def call(self, what, fn, *args, t=None):
+        """``fn(*args)``; an FMI status Discard/Error/Fatal becomes an :class:`FMUError`."""
+        from fmpy.fmi1 import FMICallException
+        try:
+            return fn(*args)
+        except FMICallException as e:
+            labels = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
+            status = labels[e.status] if 0 <= e.status < len(labels) else str(e.status)
+            raise FMUError(f"{self.comp.name}: {e.function} returned {status}"
+                           f"{self._where(t)}{self._log_text()}") from None
+
+    @staticmethod
+    def _where(t):
+        return f" at t = {t:.9g}" if t is not None else ""
+
+    def _log_text(self):
+        msgs = [m for st, _, m in self.logs if st >= 1] or [m for _, _, m in self.logs]
+        return ("; FMU log: " + " | ".join(msgs[-5:])) if msgs else "; the FMU logged nothing"
+
+    def _instantiate(self, fn):
+        try:
+            fn()
+        except Exception as e:  # fmpy raises a bare Exception when instantiate returns NULL
+            raise FMUError(f"{self.comp.name}: cannot instantiate {self.comp.path}: {e}"
+                           f"{self._log_text()}") from None
+
+    # ---------------------------------------------------------------- buffers
+    def buffer(self, vrs):
+        """Value-reference and value buffers, with a numpy view on the values."""
+        n = len(vrs)
+        vr = (self._vrtype * n)(*vrs)
+        val = (self._valtype * n)()
+        return vr, val, np.frombuffer(val, dtype=np.float64)
+
+    def getter(self, vrs):
+        vr, val, view = self.buffer(vrs)
+        get, comp, n = self._get, self.fmu.component, len(vrs)
+
+        def do():
+            get(comp, vr, n, val)
+            return view
+        return do
+
+    def setter(self, vrs):
+        vr, val, view = self.buffer(vrs)
+        setf, comp, n = self._set, self.fmu.component, len(vrs)
+
+        def do():
+            setf(comp, vr, n, val)
+        return view, do
+
+    # ---------------------------------------------------------------- lifecycle
+    def initialize(self, start, stop):
+        comp, fmu = self.comp, self.fmu
+        starts = comp.start_values
+        if comp.version == 2:
+            self.call("setupExperiment", fmu.setupExperiment, None, start, stop, t=start)
+        if starts:
+            vrs = [comp.vars[k].valueReference for k in starts]
+            view, setv = self.setter(vrs)
+            view[:] = list(starts.values())
+            self.call("set start values", setv, t=start)
+        if comp.version == 2:
+            self.call("enterInitializationMode", fmu.enterInitializationMode, t=start)
+        else:
+            self.call("enterInitializationMode", fmu.enterInitializationMode, None, start, stop, t=start)
+        self.call("exitInitializationMode", fmu.exitInitializationMode, t=start)
+
+    def free(self):
+        if self.fmu is None:
+            return
+        from fmpy.fmi1 import FMICallException
+        try:
+            self.fmu.terminate()
+        except (FMICallException, OSError):
+            pass
+        try:
+            self.fmu.freeInstance()
+        except (FMICallException, OSError):
+            pass
+        self.fmu = None
+
+
+# ============================================================================ the system
+class System:
+    """A co-simulation of FMUs and Python blocks connected by variable name.
+
+    Examples
+    --------
+    See the module docstring.
+    """
+
+    def __init__(self):
+        self._comps = {}
+        self._conns = []          # (src "I.v", dst "I.v", delay)
+        self._dst = {}            # dst -> src
+
+    # ------------------------------------------------------------ building
+    def _new_name(self, name):
+        if not isinstance(name, str) or not name or "." in name or name == "time" \
+                or not name.isprintable() or name != name.strip():
+            raise CosimError(f"instance name {name!r} must be a non-empty string without dots "
+                             "or surrounding spaces, and not 'time'")
+        if name in self._comps:
+            raise CosimError(f"there is already an instance named {name!r}")
+
+    def add_fmu(self, name, path, start_values=None, fmi_type="CoSimulation"):
+        """Add a Co-Simulation FMU (FMI 2.0 or 3.0, detected from its modelDescription).
+
+        Parameters
+        ----------
+        name : str
+            Instance name (no dots); variables are then addressed as ``"name.var"``.
+        path : str or path-like
+            The ``.fmu`` file.
+        start_values : dict, optional
+            ``{variable: value}`` for parameters and inputs, set before initialization.
+        fmi_type : {'CoSimulation'}
+            Only Co-Simulation is supported; the FMU integrates its own states.
+
+        Returns
+        -------
+        System
+            ``self``, so calls can be chained.
+        """
+        if fmi_type != "CoSimulation":
+            raise CosimError(f"fmi_type {fmi_type!r} is not supported: this master drives "
+                             "Co-Simulation FMUs only ('CoSimulation')")
+        self._new_name(name)
+        self._comps[name] = _FMU(name, path, start_values)
+        return self
+
+    def add_block(self, name, fn, inputs=(), outputs=(), feedthrough=True, step=None,
+                  start_values=None):
+        """Add a Python block, evaluated once per communication point.
+
+        Parameters
+        ----------
+        name : str
+            Instance name (no dots).
+        fn : callable
+            With ``feedthrough=True``: ``fn(t, inputs) -> outputs`` where ``inputs``
+            is a dict ``{input name: float}`` at ``t``. With ``feedthrough=False``:
+            ``fn(t) -> outputs`` (outputs from time and the block's own state
+            only; this is what lets a block close a loop around a feedthrough
+            FMU output). ``outputs`` is a dict by output name, a sequence in
+            ``outputs`` order, or a number when there is one output.
+        inputs, outputs : sequence of str
+            Port names.
+        feedthrough : bool
+            Whether the outputs depend on the inputs at the same instant.
+        step : callable, optional
+            ``step(t, h, inputs)``, called after the communication point ``t``
+            has been recorded, when the FMUs step from ``t`` to ``t + h``;
+            ``inputs`` are the values the block received at ``t``. Use it to
+            advance a discrete state (e.g. a controller's integrator).
+        start_values : dict, optional
+            Values of unconnected inputs, and of delayed inputs at the start
+            time (otherwise 0).
+
+        Returns
+        -------
+        System
+        """
+        self._new_name(name)
+        self._comps[name] = _Block(name, fn, inputs, outputs, feedthrough, step, start_values)
+        return self
+
+    def _comp(self, inst, full):
+        c = self._comps.get(inst)
+        if c is None:
+            raise UnknownComponentError(f"no instance {inst!r} (in {full!r}); instances: "
+                                        f"{_listing(self._comps)}")
+        return c
+
+    def connect(self, src, dst, delay=False):
+        """Connect an output to an input: ``connect('finger.V3', 'ctrl.measurement')``.
+
+        Parameters
+        ----------
+        src : str
+            ``"Instance.output"``.
+        dst : str
+            ``"Instance.input"``; an input takes at most one connection.
+        delay : bool
+            Feed ``dst`` with the value ``src`` had at the previous
+            communication point (one step of delay; at the start time the
+            input's start value). Use it to break an algebraic loop.
+
+        Returns
+        -------
+        System
+        """
+        si, sv = _split(src)
+        di, dv = _split(dst)
+        self._comp(si, src).check_port(sv, "output")
+        self._comp(di, dst).check_port(dv, "input")
+        if dst in self._dst:
+            raise InvalidConnectionError(f"{dst} is already connected (from {self._dst[dst]}); "
+                                         "an input takes one connection")
+        self._dst[dst] = src
+        self._conns.append((src, dst, bool(delay)))
+        return self
+
+    @property
+    def connections(self):
+        """The connections as ``(src, dst, delay)`` tuples, in the order they were made."""
+        return list(self._conns)
+
+    # ------------------------------------------------------------ ordering
+    def _graph(self):
+        """Nodes (ports in the propagation) and feedthrough/connection edges."""
+        nodes, edges = set(), {}
+
+        def add(n):
+            nodes.add(n)
+            edges.setdefault(n, set())
+
+        for name, c in self._comps.items():
+            if c.kind == "block":
+                for p in c.inputs + c.outputs:
+                    add(f"{name}.{p}")
+        for src, dst, delay in self._conns:
+            add(src)
+            add(dst)
+            if not delay:
+                edges[src].add(dst)
+        # feedthrough edges inside each component, between ports in the graph
+        for name, c in self._comps.items():
+            for o, deps in c.feedthrough.items():
+                on = f"{name}.{o}"
+                if on not in nodes:
+                    continue
+                for i in deps:
+                    inn = f"{name}.{i}"
+                    if inn in nodes:
+                        edges[inn].add(on)
+        return nodes, edges
+
+    def _levels(self):
+        """Longest-path level of every port; raise AlgebraicLoopError on a cycle."""
+        nodes, edges = self._graph()
+        indeg = {n: 0 for n in nodes}
+        for n in nodes:
+            for m in edges[n]:
+                indeg[m] += 1
+        level = {n: 0 for n in nodes}
+        ready = deque(sorted(n for n in nodes if indeg[n] == 0))
+        done = 0
+        while ready:
+            n = ready.popleft()
+            done += 1
+            for m in sorted(edges[n]):
+                level[m] = max(level[m], level[n] + 1)
+                indeg[m] -= 1
+                if indeg[m] == 0:
+                    ready.append(m)
+        if done < len(nodes):
+            cycle = self._find_cycle({n for n in nodes if indeg[n] > 0}, edges)
+            raise AlgebraicLoopError(
+                "algebraic loop (a cycle of direct feedthrough): " + " -> ".join(cycle)
+                + "; break it with connect(..., delay=True) on one of its connections, or make a "
+                  "block non-feedthrough")
+        return level
+
+    @staticmethod
+    def _find_cycle(rest, edges):
+        start = min(rest)
+        path, index = [], {}
+        n = start
+        while n not in index:           # every node left has a successor that is left
+            index[n] = len(path)
+            path.append(n)
+            n = min(m for m in edges[n] if m in rest)
+        cyc = path[index[n]:] + [n]
+        return cyc
+
+    def evaluation_order(self):
+        """The propagation order at each communication point, as a list of levels.
+
+        Returns
+        -------
+        list of list of str
+            Level ``L`` holds the ports whose values are final once levels
+            ``< L`` are done (outputs are read, inputs are set).
+        """
+        level = self._levels()
+        out = [[] for _ in range(max(level.values(), default=-1) + 1)]
+        for n, L in level.items():
+            out[L].append(n)
+        return [sorted(x) for x in out]
+
+    # ------------------------------------------------------------ running
+    def _check_record(self, record):
+        names = []
+        for r in record or ():
+            i, v = _split(r)
+            self._comp(i, r).variable(v)
+            if r not in names:
+                names.append(r)
+        return names
+
+    def run(self, stop_time, step, start_time=0.0, record=None, progress=True):
+        """Run the co-simulation with a fixed communication step.
+
+        Parameters
+        ----------
+        stop_time : float
+        step : float
+            Communication step ``h`` > 0; ``stop_time - start_time`` must be a
+            whole number of steps (to 1e-9 relative).
+        start_time : float
+        record : sequence of str, optional
+            Extra ``"Instance.variable"`` names to record (any Real/Float64
+            variable of an FMU, any port of a block); every connected signal
+            (both ends of each connection) and every block port is recorded anyway.
+        progress : bool
+            Show a tqdm progress bar for runs of more than 1000 steps.
+
+        Returns
+        -------
+        numpy.ndarray
+            Structured array with ``time`` and one float field per recorded
+            ``"Instance.variable"``, one row per communication point
+            (``start_time`` to ``stop_time`` inclusive).
+
+        Raises
+        ------
+        ExperimentError, AlgebraicLoopError, BlockError, NonFiniteError, FMUError
+        """
+        start = _finite(start_time, "start_time")
+        stop = _finite(stop_time, "stop_time")
+        h = _finite(step, "step")
+        if h <= 0:
+            raise ExperimentError(f"the communication step must be > 0, got {h:g}")
+        if stop <= start:
+            raise ExperimentError(f"stop_time ({stop:g}) must be greater than start_time ({start:g})")
+        nsteps = int(round((stop - start) / h))
+        if nsteps < 1 or abs(nsteps * h - (stop - start)) > 1e-9 * max(1.0, abs(stop - start)):
+            raise ExperimentError(f"stop_time - start_time = {stop - start:g} is not a whole number "
+                                  f"of communication steps h = {h:g}")
+        if not self._comps:
+            raise CosimError("the system is empty: add FMUs or blocks first")
+        extra = self._check_record(record)
+        level = self._levels()
+        for name, c in self._comps.items():
+            if c.kind == "block":
+                for i in c.inputs:
+                    if f"{name}.{i}" not in self._dst and i not in c.start_values:
+                        raise BlockError(f"block {name}: input {i!r} is neither connected nor "
+                                         "given a start value")
+        plan = _Plan(self, level, extra)
+        try:
+            plan.open(start, stop)
+            return plan.loop(start, h, nsteps, progress)
+        finally:
+            plan.close()
+
+    # ------------------------------------------------------------ SSP export
+    def to_ssp(self, path, stop_time=None, step=None, start_time=0.0, record=None, name="System"):
+        """Write the system as an SSP 1.0 archive (``.ssp``) that fmpy's SSP simulator runs.
+
+        The archive holds ``SystemStructure.ssd`` (components, connectors,
+        connections, ``DefaultExperiment``), the FMUs in ``resources/`` and,
+        when there are start values, ``resources/start_values.ssv`` bound at
+        system level with names ``"Instance.variable"``. The communication
+        step goes into an annotation of the DefaultExperiment (SSP 1.0 has no
+        element for it).
+
+        Parameters
+        ----------
+        path : str or path-like
+            The ``.ssp`` file to write.
+        stop_time, step, start_time : float, optional
+            The default experiment (``step`` in the annotation).
+        record : sequence of str, optional
+            Extra FMU outputs to expose as connectors (fmpy records every connector).
+        name : str
+            Name of the system in the SSD.
+
+        Raises
+        ------
+        SSPExportError
+            Python blocks, delayed connections, FMI 3.0 FMUs (fmpy's SSP
+            simulator instantiates FMI 1/2 only), or instance names that are
+            prefixes of one another while start values exist (fmpy applies a
+            parameter set by name prefix).
+        """
+        blocks = [n for n, c in self._comps.items() if c.kind == "block"]
+        if blocks:
+            raise SSPExportError(f"Python blocks cannot go into an SSP archive: {_listing(blocks)}; "
+                                 "export a system of FMUs only")
+        if not self._comps:
+            raise SSPExportError("the system is empty")
+        delayed = [f"{s} -> {d}" for s, d, dl in self._conns if dl]
+        if delayed:
+            raise SSPExportError(f"SSP has no delayed connections: {_listing(delayed)}")
+        fmi3 = [n for n, c in self._comps.items() if c.version != 2]
+        if fmi3:
+            raise SSPExportError(f"FMI 3.0 FMUs cannot be exported for fmpy's SSP simulator, which "
+                                 f"instantiates FMI 1.0/2.0 only: {_listing(fmi3)}; use the "
+                                 "fmi2/ build of the same model")
+        names = list(self._comps)
+        if any(c.start_values for c in self._comps.values()):
+            for a in names:
+                for b in names:
+                    if a != b and b.startswith(a):
+                        raise SSPExportError(
+                            f"instance {a!r} is a prefix of {b!r}: fmpy applies start values by "
+                            "name prefix and would give b's values to a; rename one of them")
+        self._levels()  # an algebraic loop is as wrong in the archive
+        extra = []
+        for r in self._check_record(record):
+            i, v = _split(r)
+            if self._comps[i].vars[v].causality != "output":
+                raise SSPExportError(f"{r} is not an output; only outputs can be extra connectors")
+            extra.append(r)
+        connectors = {n: {} for n in names}     # inst -> {var: kind}, ordered
+        for src, dst, _ in self._conns:
+            si, sv = _split(src)
+            di, dv = _split(dst)
+            connectors[si].setdefault(sv, "output")
+            connectors[di].setdefault(dv, "input")
+        for r in extra:
+            i, v = _split(r)
+            connectors[i].setdefault(v, "output")
+
+        ssd = ['<?xml version="1.0" encoding="UTF-8"?>',
+               '<ssd:SystemStructureDescription xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"'
+               ' xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"'
+               ' xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"'
+               f' version="1.0" name={quoteattr(name)} generationTool="fingersim.cosim">',
+               f'  <ssd:System name={quoteattr(name)}>']
+        if any(c.start_values for c in self._comps.values()):
+            ssd += ['    <ssd:ParameterBindings>',
+                    f'      <ssd:ParameterBinding source="{_START_VALUES_SSV}"/>',
+                    '    </ssd:ParameterBindings>']
+        ssd.append('    <ssd:Elements>')
+        for n in names:
+            ssd.append(f'      <ssd:Component name={quoteattr(n)} type="application/x-fmu-sharedlibrary"'
+                       f' source="resources/{n}.fmu">')
+            if connectors[n]:
+                ssd.append('        <ssd:Connectors>')
+                for v, kind in connectors[n].items():
+                    ssd.append(f'          <ssd:Connector name={quoteattr(v)} kind="{kind}"><ssc:Real/>'
+                               '</ssd:Connector>')
+                ssd.append('        </ssd:Connectors>')
+            ssd.append('      </ssd:Component>')
+        ssd.append('    </ssd:Elements>')
+        if self._conns:
+            ssd.append('    <ssd:Connections>')
+            for src, dst, _ in self._conns:
+                si, sv = _split(src)
+                di, dv = _split(dst)
+                ssd.append(f'      <ssd:Connection startElement={quoteattr(si)} startConnector={quoteattr(sv)}'
+                           f' endElement={quoteattr(di)} endConnector={quoteattr(dv)}/>')
+            ssd.append('    </ssd:Connections>')
+        ssd.append('  </ssd:System>')
+        exp = [f'startTime="{_finite(start_time, "start_time")!r}"']
+        if stop_time is not None:
+            exp.append(f'stopTime="{_finite(stop_time, "stop_time")!r}"')
+        if step is not None:
+            h = _finite(step, "step")
+            if h <= 0:
+                raise ExperimentError(f"the communication step must be > 0, got {h:g}")
+            ssd += [f'  <ssd:DefaultExperiment {" ".join(exp)}>',
+                    '    <ssd:Annotations>',
+                    f'      <ssc:Annotation type="{_SSP_ANNOTATION}">',
+                    f'        <fs:FixedStepMaster xmlns:fs="{_SSP_NS}" stepSize="{h!r}"/>',
+                    '      </ssc:Annotation>',
+                    '    </ssd:Annotations>',
+                    '  </ssd:DefaultExperiment>']
+        else:
+            ssd.append(f'  <ssd:DefaultExperiment {" ".join(exp)}/>')
+        ssd.append('</ssd:SystemStructureDescription>')
+
+        path = os.fspath(path)
+        tmp = path + ".part"
+        try:
+            with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+                z.writestr("SystemStructure.ssd", "\n".join(ssd) + "\n")
+                for n in names:
+                    z.write(self._comps[n].path, f"resources/{n}.fmu")
+                if any(c.start_values for c in self._comps.values()):
+                    z.writestr(_START_VALUES_SSV, self._ssv())
+            os.replace(tmp, path)
+        except OSError as e:
+            if os.path.exists(tmp):
+                os.remove(tmp)
+            raise SSPExportError(f"cannot write {path}: {e}") from None
+        return path
+
+    def _ssv(self):
+        lines = ['<?xml version="1.0" encoding="UTF-8"?>',
+                 '<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"'
+                 ' version="1.0" name="start_values">',
+                 '  <ssv:Parameters>']
+        for n, c in self._comps.items():
+            for v, val in c.start_values.items():
+                lines.append(f'    <ssv:Parameter name={quoteattr(n + "." + v)}>'
+                             f'<ssv:Real value="{val!r}"/></ssv:Parameter>')
+        lines += ['  </ssv:Parameters>', '</ssv:ParameterSet>']
+        return "\n".join(lines) + "\n"
+
+
+# ============================================================================ execution plan
+class _Plan:
+    """The compiled propagation of one run: slots, per-level actions, instances."""
+
+    def __init__(self, system, level, extra):
+        self.sys = system
+        self.level = level
+        self.extra = extra
+        self.insts = {}
+        self.t = None
+
+    def open(self, start, stop):
+        sysm = self.sys
+        comps = sysm._comps
+        for name, c in comps.items():
+            if c.kind == "FMU":
+                self.insts[name] = _Instance(c)
+        for inst in self.insts.values():
+            inst.initialize(start, stop)
+
+        # slots: every port in the graph, then extra records, then delay holds
+        ports = sorted(self.level, key=lambda n: (self.level[n], n))
+        slot = {n: k for k, n in enumerate(ports)}
+        extra_new = [r for r in self.extra if r not in slot]
+        for r in extra_new:
+            slot[r] = len(slot)
+        self.slot = slot
+        delayed = [(s, d) for s, d, dl in sysm._conns if dl]
+        nslots = len(slot) + len(delayed)
+        sig = np.zeros(nslots)
+        self.sig = sig
+        src_of = {}                        # input port -> slot it copies from
+        holds = []                         # (hold slot, src slot)
+        for s, d, dl in sysm._conns:
+            if not dl:
+                src_of[d] = slot[s]
+        for k, (s, d) in enumerate(delayed):
+            hs = len(slot) + k
+            src_of[d] = hs
+            holds.append((hs, slot[s]))
+            di, dv = _split(d)
+            c = comps[di]
+            sig[hs] = c.start_of(dv) if c.kind == "FMU" else c.start_values.get(dv, 0.0)
+        self.hold_dst = np.array([h for h, _ in holds], dtype=int)
+        self.hold_src = np.array([s for _, s in holds], dtype=int)
+        for name, c in comps.items():       # unconnected block inputs keep their start value
+            if c.kind == "block":
+                for i, v in c.start_values.items():
+                    sig[slot[f"{name}.{i}"]] = v
+
+        actions = []
+        nlev = max(self.level.values(), default=-1) + 1
+        for L in range(nlev):
+            here = [n for n in ports if self.level[n] == L]
+            by_comp = {}
+            for n in here:
+                by_comp.setdefault(_split(n)[0], []).append(n)
+            for cname, ns in by_comp.items():
+                c = comps[cname]
+                outs = [n for n in ns if _split(n)[1] in c.outputs]
+                ins = [n for n in ns if _split(n)[1] in c.inputs and n in src_of]
+                if c.kind == "FMU":
+                    inst = self.insts[cname]
+                    if outs:
+                        actions.append(self._fmu_get(inst, outs))
+                    if ins:
+                        actions.append(self._fmu_set(inst, ins, src_of))
+                else:
+                    if ins:
+                        actions.append(self._copy([slot[n] for n in ins], [src_of[n] for n in ins]))
+                    if outs:
+                        actions.append(self._block_eval(c))
+        for name, c in comps.items():   # a block whose outputs are all unconnected still runs
+            if c.kind == "block" and not c.outputs:
+                actions.append(self._block_eval(c))
+        # extra records of FMUs (values after the propagation)
+        by_comp = {}
+        for r in extra_new:
+            by_comp.setdefault(_split(r)[0], []).append(r)
+        for cname, ns in by_comp.items():
+            actions.append(self._fmu_get(self.insts[cname], ns))
+        self.actions = actions
+        self.blocks = [c for c in comps.values() if c.kind == "block"]
+        self.block_in = {c.name: [(i, slot[f"{c.name}.{i}"]) for i in c.inputs] for c in self.blocks}
+        self.record_names = list(dict.fromkeys(
+            [n for s, d, _ in sysm._conns for n in (s, d)]
+            + [f"{c.name}.{p}" for c in self.blocks for p in c.inputs + c.outputs]
+            + self.extra))
+        self.record_idx = np.array([slot[n] for n in self.record_names], dtype=int)
+
+    # ---------------------------------------------------------------- actions
+    def _fmu_get(self, inst, names):
+        vrs = [inst.comp.vars[_split(n)[1]].valueReference for n in names]
+        get = inst.getter(vrs)
+        idx = np.array([self.slot[n] for n in names], dtype=int)
+        sig, call = self.sig, inst.call
+        state = self
+
+        def act():
+            sig[idx] = call("getReal/getFloat64", get, t=state.t)
+        return act
+
+    def _fmu_set(self, inst, names, src_of):
+        vrs = [inst.comp.vars[_split(n)[1]].valueReference for n in names]
+        view, setv = inst.setter(vrs)
+        dst = np.array([self.slot[n] for n in names], dtype=int)
+        src = np.array([src_of[n] for n in names], dtype=int)
+        sig, call = self.sig, inst.call
+        state = self
+
+        def act():
+            v = sig[src]
+            sig[dst] = v
+            view[:] = v
+            call("setReal/setFloat64", setv, t=state.t)
+        return act
+
+    def _copy(self, dst, src):
+        sig = self.sig
+        dst, src = np.array(dst, dtype=int), np.array(src, dtype=int)
+
+        def act():
+            sig[dst] = sig[src]
+        return act
+
+    def _block_eval(self, c):
+        sig = self.sig
+        ins = [(i, self.slot[f"{c.name}.{i}"]) for i in c.inputs]
+        out_idx = np.array([self.slot[f"{c.name}.{o}"] for o in c.outputs], dtype=int)
+        fn, ft, conv = c.fn, c.feedthrough_flag, c.convert
+        state = self
+
+        def act():
+            t = state.t
+            try:
+                y = fn(t, {i: float(sig[k]) for i, k in ins}) if ft else fn(t)
+            except CosimError:
+                raise
+            except Exception as e:  # a user's block: report which block failed, keep the cause
+                raise BlockError(f"block {c.name} raised {type(e).__name__} at t = {t:.9g}: {e}") from e
+            if len(out_idx):
+                sig[out_idx] = conv(y, t)
+        return act
+
+    # ---------------------------------------------------------------- loop
+    def _check_finite(self, t):
+        sig = self.sig
+        if not np.isfinite(sig).all():
+            bad = int(np.flatnonzero(~np.isfinite(sig))[0])
+            name = next((n for n, k in self.slot.items() if k == bad), None)
+            if name is None:    # a delay hold; report its source
+                j = int(np.flatnonzero(self.hold_dst == bad)[0])
+                src = int(self.hold_src[j])
+                name = next(n for n, k in self.slot.items() if k == src)
+            raise NonFiniteError(f"{name} = {sig[bad]} at t = {t:.9g}")
+
+    def loop(self, start, h, nsteps, progress):
+        sig, actions = self.sig, self.actions
+        rec = np.empty((nsteps + 1, len(self.record_idx)))
+        record_idx = self.record_idx
+        hold_dst, hold_src = self.hold_dst, self.hold_src
+        has_hold = len(hold_dst) > 0
+        steppers = []
+        for inst in self.insts.values():
+            if inst.comp.version == 2:
+                steppers.append((inst, inst.fmu.fmi2DoStep, (inst.fmu.component,), (inst._t.fmi2True,)))
+            else:
+                fmi3 = inst._t
+                outs = tuple(fmi3.fmi3Boolean() for _ in range(3)) + (fmi3.fmi3Float64(),)
+                steppers.append((inst, inst.fmu.fmi3DoStep, (inst.fmu.component,),
+                                 (fmi3.fmi3Boolean(True),) + tuple(ctypes.byref(o) for o in outs)))
+                inst._terminate_flag = outs[1]
+        block_steps = [(c.step, self.block_in[c.name]) for c in self.blocks if c.step is not None]
+
+        bar = None
+        if progress and nsteps > _PROGRESS_MIN_STEPS:
+            from tqdm import tqdm
+            bar = tqdm(total=nsteps, desc="co-simulation", unit="step", leave=False)
+        chunk = max(1, nsteps // 200)
+        try:
+            for k in range(nsteps + 1):
+                t = start + k * h
+                self.t = t
+                for a in actions:
+                    a()
+                self._check_finite(t)
+                rec[k] = sig[record_idx]
+                if has_hold:
+                    sig[hold_dst] = sig[hold_src]
+                if k == nsteps:
+                    break
+                for inst, do, pre, post in steppers:
+                    inst.call("doStep", do, *pre, t, h, *post, t=t)
+                    if inst.comp.version == 3 and inst._terminate_flag.value:
+                        raise FMUError(f"{inst.comp.name}: doStep at t = {t:.9g} asked to terminate "
+                                       f"the simulation{inst._log_text()}")
+                for stepf, ins in block_steps:
+                    try:
+                        stepf(t, h, {i: float(sig[s]) for i, s in ins})
+                    except CosimError:
+                        raise
+                    except Exception as e:  # a user's block
+                        raise BlockError(f"block step raised {type(e).__name__} at t = {t:.9g}: "
+                                         f"{e}") from e
+                if bar is not None and (k + 1) % chunk == 0:
+                    bar.update(chunk)
+        finally:
+            if bar is not None:
+                bar.close()
+        dtype = [("time", np.float64)] + [(n, np.float64) for n in self.record_names]
+        out = np.zeros(nsteps + 1, dtype=dtype)
+        out["time"] = start + np.arange(nsteps + 1) * h
+        for j, n in enumerate(self.record_names):
+            out[n] = rec[:, j]
+        return out
+
+    def close(self):
+        for inst in self.insts.values():
+            inst.free()
+        self.insts = {}
+
+
+# ============================================================================ SSP run, CSV
+def _experiment(path):
+    """(start, stop, step) from an archive written by :meth:`System.to_ssp`; None where absent."""
+    import xml.etree.ElementTree as ET
+    with zipfile.ZipFile(path) as z:
+        root = ET.fromstring(z.read("SystemStructure.ssd"))
+        has_ssv = _START_VALUES_SSV in z.namelist()
+    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+          "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon", "fs": _SSP_NS}
+    de = root.find("ssd:DefaultExperiment", ns)
+    start = stop = step = None
+    if de is not None:
+        start = float(de.get("startTime")) if de.get("startTime") else None
+        stop = float(de.get("stopTime")) if de.get("stopTime") else None
+        fs = de.find(f"ssd:Annotations/ssc:Annotation[@type='{_SSP_ANNOTATION}']/fs:FixedStepMaster", ns)
+        if fs is not None:
+            step = float(fs.get("stepSize"))
+    return start, stop, step, has_ssv
+
+
+def run_ssp(path, stop_time=None, step=None, start_time=None):
+    """Run an archive from :meth:`System.to_ssp` with ``fmpy.ssp.simulation.simulate_ssp``.
+
+    Times default to the archive's DefaultExperiment (and its step
+    annotation); the start values in ``resources/start_values.ssv`` are passed
+    as fmpy's ``parameter_set`` because fmpy reads but does not apply an
+    archive's ParameterBindings.
+
+    Returns
+    -------
+    numpy.ndarray
+        fmpy's structured result, unchanged: ``time`` and one field per
+        connector (``"Instance.variable"``).
+
+    Notes
+    -----
+    fmpy's SSP simulator (0.3.x) is a plain Jacobi scheme that differs from
+    :meth:`System.run` in four ways:
+
+    1. every connected input is 0.0 during the first step (the master hands it
+       the source's value at the start time);
+    2. outputs are read right after each component's ``doStep`` and never
+       again after new inputs are set, so a direct-feedthrough output carries
+       the inputs of the previous step, and a chain of feedthrough components
+       adds one step of delay per component (the master propagates in
+       feedthrough order at each communication point);
+    3. the row labelled ``t_k`` holds the values reached at ``t_k + h``, and
+       there is no row for the start time;
+    4. time advances as ``t += h`` while ``t < stop`` (the master uses
+       ``t_k = start + k h``); with an accumulated round-off the run can take
+       one step more.
+
+    Hence, for an archive whose connections start at outputs without direct
+    feedthrough (e.g. a state output feeding an algebraic component), the two
+    agree exactly: fmpy's row ``k`` equals the master's row ``k + 1`` for
+    every connector without feedthrough on connected inputs (all outputs of
+    components without connected inputs, and every connected input), and, for
+    a stateless component, its outputs in fmpy's row ``k >= 1`` equal the
+    master's row ``k``. With feedthrough sources the results differ by O(h).
+    """
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import read_ssv
+
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise CosimError(f"no SSP archive at {path}")
+    try:
+        a_start, a_stop, a_step, has_ssv = _experiment(path)
+    except (zipfile.BadZipFile, KeyError, ValueError) as e:
+        raise SSPExportError(f"{path} is not an SSP archive written by fingersim.cosim: {e}") from None
+    start = _finite(start_time if start_time is not None else (a_start or 0.0), "start_time")
+    stop = stop_time if stop_time is not None else a_stop
+    h = step if step is not None else a_step
+    if stop is None or h is None:
+        raise ExperimentError(f"{path} has no default stop time / step: pass stop_time and step")
+    stop, h = _finite(stop, "stop_time"), _finite(h, "step")
+    if h <= 0:
+        raise ExperimentError(f"the communication step must be > 0, got {h:g}")
+    if stop <= start:
+        raise ExperimentError(f"stop_time ({stop:g}) must be greater than start_time ({start:g})")
+    params = read_ssv(path, resource=_START_VALUES_SSV) if has_ssv else None
+    return simulate_ssp(path, start_time=start, stop_time=stop, step_size=h, parameter_set=params)
+
+
+def write_csv(result, path, fmt="%.17g"):
+    """Write a structured result (``time`` first) as CSV with a header line.
+
+    Parameters
+    ----------
+    result : numpy.ndarray
+        Structured array as returned by :meth:`System.run` or :func:`run_ssp`.
+    path : str or path-like
+    fmt : str
+        Number format (default: round-trip exact).
+    """
+    names = result.dtype.names
+    if not names:
+        raise CosimError("write_csv expects a structured array with named fields")
+    data = np.column_stack([np.asarray(result[n], dtype=float) for n in names])
+    np.savetxt(os.fspath(path), data, delimiter=",", header=",".join(names), comments="", fmt=fmt)
+    return path
