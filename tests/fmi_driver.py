@@ -5,7 +5,6 @@ variable names to value references, so each test reads the same for both
 FMI versions.
 """
 
-import ctypes
 import tempfile
 
 from fmpy import extract, read_model_description
@@ -30,16 +29,11 @@ class Driver:
                   instanceName=instance)
         if self.version == 2:
             from fmpy import fmi2
-            from fmpy.logging import addLoggerProxy
+            from fingersim.fmilog import fmi2_callbacks
             cls = fmi2.FMU2Slave if kind == "CS" else fmi2.FMU2Model
             self.fmu = cls(**kw)
-            cb = fmi2.fmi2CallbackFunctions()
-            cb.logger = fmi2.fmi2CallbackLoggerTYPE(self._log2)
-            cb.allocateMemory = fmi2.fmi2CallbackAllocateMemoryTYPE(fmi2.calloc)
-            cb.freeMemory = fmi2.fmi2CallbackFreeMemoryTYPE(fmi2.free)
-            addLoggerProxy(ctypes.byref(cb))
-            self._cb = cb
-            self.fmu.instantiate(callbacks=cb, loggingOn=logging)
+            self._cb = fmi2_callbacks(lambda st, cat, msg: self.logs.append((st, cat, msg)))
+            self.fmu.instantiate(callbacks=self._cb, loggingOn=logging)
         else:
             from fmpy import fmi3
             cls = fmi3.FMU3Slave if kind == "CS" else fmi3.FMU3Model
@@ -50,9 +44,6 @@ class Driver:
             self.fmu.setDebugLogging(True, cats)
 
     # -------------------------------------------------------------- logging
-    def _log2(self, env, instance, status, category, message):
-        self.logs.append((status, category.decode(), message.decode()))
-
     def _log3(self, env, status, category, message):
         self.logs.append((status, category.decode(), message.decode()))
 

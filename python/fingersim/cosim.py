@@ -320,14 +320,10 @@ class _Instance:
                 if any(w in c.name.lower() for w in ("error", "discard", "warning", "fatal"))]
         if comp.version == 2:
             from fmpy import fmi2
-            from fmpy.logging import addLoggerProxy
+            from .fmilog import fmi2_callbacks
             self._t = fmi2
             fmu = fmi2.FMU2Slave(**kw)
-            cb = fmi2.fmi2CallbackFunctions()
-            cb.logger = fmi2.fmi2CallbackLoggerTYPE(self._log2)
-            cb.allocateMemory = fmi2.fmi2CallbackAllocateMemoryTYPE(fmi2.calloc)
-            cb.freeMemory = fmi2.fmi2CallbackFreeMemoryTYPE(fmi2.free)
-            addLoggerProxy(ctypes.byref(cb))
+            cb = fmi2_callbacks(self._sink)
             self._cb = cb
             self._instantiate(lambda: fmu.instantiate(callbacks=cb, loggingOn=True))
             self._get = fmu.fmi2GetReal
@@ -352,8 +348,8 @@ class _Instance:
                 raise
 
     # ---------------------------------------------------------------- logging
-    def _log2(self, env, instance, status, category, message):
-        self.logs.append((status, category.decode(errors="replace"), message.decode(errors="replace")))
+    def _sink(self, status, category, message):
+        self.logs.append((status, category, message))
 
     def _log3(self, env, status, category, message):
         self.logs.append((status, category.decode(errors="replace"), message.decode(errors="replace")))

@@ -15,7 +15,8 @@ A :class:`Model` holds
     unknowns); they are kept as linear systems so that every exporter can
     write them as what they are (a factorised solve in C, a linear equation
     system in Modelica),
-  - discrete states ``xd`` updated at the instants ``t = k * sample_period``
+  - discrete states ``xd`` updated at the instants ``t = t0 + k * sample_period``
+    (t0 the start time of the simulation)
     by ``xd+ = h(t, x, u, p, z, xd)`` (sampled-data controllers); every
     other expression may use them (they are held between samples),
   - assertions: conditions that must hold, each with a message.
@@ -207,7 +208,7 @@ class Model:
                                   output=output))
 
     def set_update(self, name, expr):
-        """Define the sample update ``name(k+1) = expr`` (evaluated at ``t = k * sample_period``)."""
+        """Define the sample update ``name(k+1) = expr`` (evaluated at ``t = t0 + k * sample_period``)."""
         var = self._get(name, "discrete")
         if name in self._update:
             raise ModelDefinitionError(f"{self.name}: the update of {name} is defined twice")

@@ -56,6 +56,7 @@ SUBPACKAGES = {
     "UnderactuatedFinger": "Linkage",
     "FingerDynamics": "Dynamics",
     "FingerInverseDynamics": "Dynamics",
+    "DCMotor": "Actuators",
 }
 DEFAULT_SUBPACKAGE = "Blocks"
 
@@ -65,6 +66,7 @@ _SUBPACKAGE_DOC = {
     "Sources": "Signal sources of the examples (generated from fingersim.models.sources)",
     "Linkage": "Prosthetic-finger linkages",
     "Dynamics": "Rigid-body dynamics of the finger",
+    "Actuators": "Drives of the prosthetic finger",
     "Blocks": "Further fingersim models",
     "Examples": "Runs that reproduce the paper cases",
 }

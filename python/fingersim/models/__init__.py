@@ -7,14 +7,15 @@ export by being registered here.
 
 from __future__ import annotations
 
-from . import finger_dynamics, linkage
+from . import dcmotor, finger_dynamics, linkage
 
-__all__ = ["MODELS", "build", "finger_dynamics", "linkage"]
+__all__ = ["MODELS", "build", "dcmotor", "finger_dynamics", "linkage"]
 
 MODELS = {
     "UnderactuatedFinger": linkage.build,
     "FingerDynamics": finger_dynamics.build_dynamics,
     "FingerInverseDynamics": finger_dynamics.build_inverse_dynamics,
+    "DCMotor": dcmotor.build,
 }
 
 

@@ -4,8 +4,9 @@ One table serves the FMI 2 and FMI 3 modelDescription.xml writers and the
 generated C table of the runtime, so the three cannot disagree.
 
 Value references: 0 is time; then the states, their derivatives, the
-inputs, the parameters, the outputs and the runtime's solver settings, in
-the order of the model definition.
+inputs, the parameters, the discrete-time states, the outputs and the
+runtime's solver settings, each group in the order of the model definition.
+(Models without discrete states are numbered exactly as before they existed.)
 """
 
 from __future__ import annotations
@@ -21,8 +22,11 @@ __all__ = ["FmiVariable", "fmi_variables", "SOLVER_SETTINGS", "dependencies"]
 #: (name, index in the runtime's solver array, start, description)
 SOLVER_SETTINGS = (
     ("cs_rtol", 0, 1e-10,
-     "relative tolerance of the co-simulation integrator (embedded Runge-Kutta "
-     "Dormand-Prince 5(4) with error control); absolute tolerance is cs_rtol times each state's nominal"),
+     "relative tolerance of the co-simulation integrator (error control of the embedded "
+     "method selected by cs_method); absolute tolerance is cs_rtol times each state's nominal"),
+    ("cs_method", 1, 0.0,
+     "co-simulation integrator: 0 = Dormand-Prince 5(4), explicit (default); 1 = RODAS3, an "
+     "L-stable Rosenbrock method of order 3(2) with the exact Jacobian, for stiff models"),
 )
 
 
@@ -30,7 +34,7 @@ SOLVER_SETTINGS = (
 class FmiVariable:
     name: str
     vr: int
-    kind: str            # time, state, derivative, input, parameter, output, solver
+    kind: str            # time, state, derivative, input, parameter, discrete, output, solver
     index: int           # index into the runtime vector of that kind
     causality: str
     variability: str
@@ -80,6 +84,12 @@ def fmi_variables(model):
             variability="tunable" if v.tunable else "fixed", initial="exact", start=v.start,
             unit=v.unit, display_unit=v.display_unit, min=v.min, max=v.max, nominal=None,
             description=v.description, tunable=v.tunable)
+    for i, v in enumerate(model.discretes):
+        # held between sample instants; the start value is the value before the first sample
+        add(name=v.name, kind="discrete", index=i, causality="output" if v.output else "local",
+            variability="discrete", initial="exact", start=v.start, unit=v.unit,
+            display_unit=v.display_unit, min=v.min, max=v.max, nominal=None,
+            description=v.description)
     for i, v in enumerate(model.outputs):
         add(name=v.name, kind="output", index=i, causality="output", variability="continuous",
             initial="calculated", start=None, unit=v.unit, display_unit=v.display_unit,
@@ -110,8 +120,12 @@ def dependencies(model):
     -------
     dict of lists (one entry per unknown, each a list of known names):
       ``'xdot'``, ``'y'``: knowns are the states and inputs (continuous time);
-      ``'init_x'``, ``'init_xdot'``, ``'init_y'``: knowns are the inputs and
-      parameters (initialization, where the states follow from the parameters).
+      ``'init_x'``, ``'init_xdot'``, ``'init_y'``: knowns are the inputs,
+      parameters and discrete states (initialization, where the states follow
+      from the parameters and the discrete states are exact start values).
+
+    Discrete states are held between samples, so in continuous time nothing
+    depends on them as a known (and they depend on no known).
     """
     from .kernels import symbolic_system
     s = symbolic_system(model)
@@ -135,5 +149,17 @@ def dependencies(model):
     init = ca.substitute(unknowns, s["dx"], dx0) if nx else unknowns
     init_dep = rows(init, ca.vertcat(s["du"], s["dp"]), names_up)
     init_x = rows(dx0, ca.vertcat(s["du"], s["dp"]), names_up)
+    if s["xd"].numel():
+        # (xdot, y) along a seed dxd of the discrete states, z eliminated
+        dxd = ca.SX.sym("dxd", s["xd"].numel())
+        if s["z"].numel():
+            dz = -ca.solve(ca.jacobian(s["r"], s["z"]), ca.jtimes(s["r"], s["xd"], dxd))
+        else:
+            dz = ca.SX(0, 1)
+        along = ca.vertcat(s["xdot"], s["y"])
+        dxd_unknowns = ca.jtimes(along, ca.vertcat(s["xd"], s["z"]), ca.vertcat(dxd, dz)) \
+            if along.numel() else ca.SX(0, 1)
+        by_xd = rows(dxd_unknowns, dxd, [v.name for v in model.discretes])
+        init_dep = [a + b for a, b in zip(init_dep, by_xd)]
     return {"xdot": dep[:nxd], "y": dep[nxd:], "init_x": init_x,
             "init_xdot": init_dep[:nxd], "init_y": init_dep[nxd:nxd + ny]}

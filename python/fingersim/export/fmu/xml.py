@@ -12,7 +12,7 @@ from xml.sax.saxutils import quoteattr
 
 from ... import __version__
 from ...units import UNITS, DISPLAY_UNITS
-from .kernels import model_token
+from .kernels import model_token, cs_only
 from .variables import fmi_variables, dependencies
 
 __all__ = ["model_description", "build_description", "LOG_CATEGORIES"]
@@ -64,6 +64,9 @@ def _deps(model, fvars):
     for i, v in enumerate(model.outputs):
         cont[v.name] = d["y"][i]
         init[v.name] = d["init_y"][i]
+    for v in model.discretes:
+        cont[v.name] = []                        # held between samples: no continuous dependency
+        init[v.name] = []                        # initial = "exact"
     del states
     return cont, init
 
@@ -89,6 +92,7 @@ def model_description(model, fmi_version, sources=(), generation_tool=None):
     date = _dt.datetime(2026, 1, 1, tzinfo=_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
     token = model_token(model)
     has_states = bool(model.states)
+    me = not cs_only(model)   # discrete-time states: Co-Simulation only
     caps_common = dict(modelIdentifier=model.name)
     lines = ['<?xml version="1.0" encoding="UTF-8"?>']
     if fmi_version == 2:
@@ -109,7 +113,8 @@ def model_description(model, fmi_version, sources=(), generation_tool=None):
         flags = dict(needsExecutionTool="false", canBeInstantiatedOnlyOncePerProcess="false",
                      canNotUseMemoryManagementFunctions="false", canGetAndSetFMUstate="true",
                      canSerializeFMUstate="true", providesDirectionalDerivative="true")
-        lines += block("ModelExchange", dict(**flags, completedIntegratorStepNotNeeded="true"))
+        if me:
+            lines += block("ModelExchange", dict(**flags, completedIntegratorStepNotNeeded="true"))
         lines += block("CoSimulation", dict(**flags, canHandleVariableCommunicationStepSize="true",
                                             canInterpolateInputs="false", maxOutputDerivativeOrder=0,
                                             canRunAsynchronuously="false"))
@@ -123,10 +128,20 @@ def model_description(model, fmi_version, sources=(), generation_tool=None):
         flags = dict(needsExecutionTool="false", canBeInstantiatedOnlyOncePerProcess="false",
                      canGetAndSetFMUState="true", canSerializeFMUState="true",
                      providesDirectionalDerivatives="true", providesAdjointDerivatives="true")
-        lines.append("  <ModelExchange" + _attrs(**caps_common, **flags,
-                                                 needsCompletedIntegratorStep="false") + "/>")
+        if me:
+            lines.append("  <ModelExchange" + _attrs(**caps_common, **flags,
+                                                     needsCompletedIntegratorStep="false") + "/>")
+        # A purely sampled-data model (discrete states only) steps internally
+        # exactly at its sample period: FMI 3 fixedInternalStepSize tells the
+        # importer so (fmpy uses it as the default communication step). With
+        # continuous states the internal steps are adaptive (the sample
+        # instants only split them), so the attribute is not given then. Any
+        # communication step size works (samples inside a step are performed
+        # in order), hence canHandleVariableCommunicationStepSize stays true.
+        fixed = _num(model.sample_period) if model.discretes and not model.states else None
         lines.append("  <CoSimulation" + _attrs(**caps_common, **flags,
                                                 canHandleVariableCommunicationStepSize="true",
+                                                fixedInternalStepSize=fixed,
                                                 maxOutputDerivativeOrder=0,
                                                 providesIntermediateUpdate="false",
                                                 canReturnEarlyAfterIntermediateUpdate="false",

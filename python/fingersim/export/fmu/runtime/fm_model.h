@@ -10,8 +10,14 @@
  * Conventions
  *  - All numeric vectors are dense double arrays.
  *  - t: time; x: continuous states (nx); u: inputs (nu); p: parameters (np);
- *    z: implicit unknowns (nz), defined by 0 = resid(t, x, u, p, z);
+ *    z: implicit unknowns (nz), defined by 0 = resid(t, x, u, p, z, xd);
+ *    xd: discrete-time states (nd), held constant between sample instants;
  *    xdot: state derivatives (nx); y: outputs (ny).
+ *  - Discrete-time states (nd > 0) are sampled at t_k = t_start + k * sample_period
+ *    (t_start: the experiment's start time, k = 0, 1, ...): at t_k the runtime
+ *    solves z and evaluates the model with the current inputs and then sets
+ *    xd = update(t_k, x, u, p, z, xd). Only Co-Simulation performs samples, so
+ *    such a model is cs_only (see fm_runtime.c, fm_do_step, for the details).
  *  - Every kernel has the CasADi calling convention
  *        int k(const double **arg, double **res, long long *iw, double *w, int mem)
  *    and its work-size query
@@ -19,7 +25,9 @@
  *    A kernel returns 0 on success. Kernels are thread-safe and reentrant
  *    given separate work arrays (mem is always 0).
  *  - A kernel pointer is NULL where the model has nothing to compute
- *    (e.g. solve/resid when nz == 0, asserts when na == 0).
+ *    (e.g. solve/resid when nz == 0, asserts when na == 0, update when nd == 0).
+ *  - The generated table uses C99 designated initializers, so the order of the
+ *    fields of fm_model below is free; fields not given are 0 / NULL.
  */
 #ifndef FM_MODEL_H
 #define FM_MODEL_H
@@ -40,12 +48,15 @@ typedef enum {
     FM_INPUT,         /* u[index] */
     FM_PARAMETER,     /* p[index] */
     FM_OUTPUT,        /* y[index] */
-    FM_SOLVER         /* solver setting s[index] (runtime-owned parameter) */
+    FM_SOLVER,        /* solver setting s[index] (runtime-owned parameter) */
+    FM_DISCRETE       /* xd[index]: discrete-time state; read-only after initialization */
 } fm_kind;
 
 /* Index into fm_model.solver_start / instance solver settings. */
 enum {
     FM_SOLVER_RTOL = 0,   /* relative tolerance of the co-simulation integrator */
+    FM_SOLVER_METHOD,     /* co-simulation integrator: 0 Dormand-Prince 5(4) (explicit),
+                             1 RODAS3 (Rosenbrock, L-stable; Jacobian from fwd) */
     FM_SOLVER_COUNT
 };
 
@@ -55,7 +66,8 @@ typedef struct {
     fm_kind kind;
     int index;             /* index into the vector named by kind */
     int tunable;           /* parameters only: 1 if it may change after initialization */
-    double start;          /* start value (states: see the start kernel instead) */
+    double start;          /* start value (continuous states: see the start kernel instead;
+                              discrete states: xd starts from it) */
     int has_min, has_max;
     double min, max;       /* inclusive bounds; checked by fmiSet* and after evaluation */
 } fm_variable;
@@ -64,6 +76,9 @@ typedef struct {
     const char *name;              /* model identifier */
     const char *token;             /* FMI 2 guid / FMI 3 instantiationToken */
     int nx, nu, np, ny, nz, na;    /* sizes; na = number of assertions */
+    int nd;                        /* number of discrete-time states xd */
+    double sample_period;          /* > 0 if nd > 0: distance of the sample instants */
+    int cs_only;                   /* 1: no Model Exchange interface (required if nd > 0) */
     int nvars;
     const fm_variable *vars;       /* sorted by value reference, vars[0] is time */
 
@@ -75,18 +90,19 @@ typedef struct {
     double resid_tol;              /* |r_k| <= resid_tol * (1 + |scale|) means solved */
 
     /* Kernels. Argument lists (arg[]) and result lists (res[]):
-     *   start  (t, x, u, p, z)               -> (x0)          states at initialization
-     *   solve  (t, x, u, p, zguess)          -> (z)           Newton on resid from zguess
-     *   resid  (t, x, u, p, z)               -> (r)           nz residuals
-     *   ode    (t, x, u, p, z)               -> (xdot)
-     *   out    (t, x, u, p, z)               -> (y)
-     *   asserts(t, x, u, p, z)               -> (a)           a[k] > 0 means assertion k holds
-     *   fwd    (t, x, u, p, z, dx, du, dp)   -> (dxdot, dy)   forward directional derivative
-     *                                         of (xdot, y) along (dx, du, dp), z eliminated
-     *                                         by the implicit function theorem
-     *   adj    (t, x, u, p, z, bxdot, by)    -> (bx, bu, bp)  the transpose of fwd
+     *   start  (t, x, u, p, z, xd)               -> (x0)        states at initialization
+     *   solve  (t, x, u, p, zguess, xd)          -> (z)         Newton on resid from zguess
+     *   resid  (t, x, u, p, z, xd)               -> (r)         nz residuals
+     *   ode    (t, x, u, p, z, xd)               -> (xdot)
+     *   out    (t, x, u, p, z, xd)               -> (y)
+     *   asserts(t, x, u, p, z, xd)               -> (a)         a[k] > 0 means assertion k holds
+     *   update (t, x, u, p, z, xd)               -> (xd_next)   discrete states after a sample
+     *   fwd    (t, x, u, p, z, xd, dx, du, dp)   -> (dxdot, dy) forward directional derivative
+     *                                              of (xdot, y) along (dx, du, dp) at fixed xd,
+     *                                              z eliminated by the implicit function theorem
+     *   adj    (t, x, u, p, z, xd, bxdot, by)    -> (bx, bu, bp) the transpose of fwd
      */
-    fm_kernel start, solve, resid, ode, out, asserts, fwd, adj;
+    fm_kernel start, solve, resid, ode, out, asserts, update, fwd, adj;
 
     const double *solver_start;    /* FM_SOLVER_COUNT default solver settings */
 

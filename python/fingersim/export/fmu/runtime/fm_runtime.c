@@ -5,9 +5,11 @@
  * instances and their memory, logging and the state-machine check, setting
  * and getting values by value reference, evaluation of the model (Newton
  * solve of the implicit unknowns z with a parameter homotopy as fallback,
- * then assertions, ode and outputs), initialization, the Dormand-Prince 5(4)
- * co-simulation integrator, directional and adjoint derivatives and FMU
- * states (copy, restore, serialization).
+ * then assertions, ode and outputs), initialization, the two co-simulation
+ * integrators (explicit Dormand-Prince 5(4) and the L-stable Rosenbrock
+ * method RODAS3 for stiff models), the sample instants of discrete-time states,
+ * directional and adjoint derivatives and FMU states (copy, restore,
+ * serialization).
  *
  * Hand-written once for all models; nothing here is model specific.
  */
@@ -24,7 +26,8 @@
 #define FM_MAX_STEPS   100000   /* internal integrator steps per communication step */
 #define FM_MAX_HOMOTOPY    64   /* largest number of parameter-homotopy substeps */
 #define FM_NSTAGE           7   /* Dormand-Prince stages */
-#define FM_STATE_VERSION    1   /* format version of serialized FMU states */
+#define FM_ROS_NSTAGE       4   /* RODAS3 stages */
+#define FM_STATE_VERSION    2   /* format version of serialized FMU states */
 
 struct fm_instance {
     const fm_model *m;
@@ -39,6 +42,9 @@ struct fm_instance {
     /* numeric state: this, and only this, goes into an FMU state */
     double t;
     double *x, *u, *p, *z, *xdot, *y, *s;
+    double *xd;                 /* nd discrete-time states */
+    double t_start;             /* experiment start time: sample instants t_start + k * sample_period */
+    long long k_sample;         /* index k of the next sample instant not yet performed */
     double h_next;              /* integrator step proposed for the next step, 0: none */
     double last_ok_time;        /* end of the last successful communication step */
     int dirty;                  /* something changed since the last evaluation */
@@ -47,12 +53,17 @@ struct fm_instance {
     int event_mode_used;        /* FMI 3 co-simulation: importer uses event mode */
 
     /* lookup: the variable of each vector element (NULL: not in the table) */
-    const fm_variable **vx, **vdx, **vu, **vp, **vy;
+    const fm_variable **vx, **vdx, **vu, **vp, **vy, **vxd;
     double *p_default;          /* parameter start values (homotopy origin) */
 
     /* scratch vectors */
     double *zs, *ztry, *zc, *pk, *r, *a;
     double *x0, *z0, *xdot0, *y0, *k[FM_NSTAGE], *xs, *x5;
+    double *xd0, *xdn;          /* discrete states at the step start, after an update */
+    double *jac, *lu;           /* nx * nx, column major: d xdot / d x and the LU factors */
+    double *ros_u[FM_ROS_NSTAGE], *ros_ft, *ros_f, *ros_y, *ros_rhs;
+    int *piv;                   /* nx row interchanges of the LU factorization */
+    long n_accepted, n_rejected, n_jac;   /* statistics of the current fm_do_step */
     double *dx, *du, *dp, *dxdot, *dy, *bx, *bu, *bp;
 
     /* kernel work arrays, shared by all kernels (called one at a time) */
@@ -61,6 +72,8 @@ struct fm_instance {
     long long *iw;
     double *w;
     double *block;              /* all double vectors above live in here */
+
+    unsigned char *warned;      /* nvars: a bound violation of this variable was reported */
 
     char msg[768];              /* reason of the last evaluation failure */
 };
@@ -75,7 +88,7 @@ typedef struct {                /* an FMU state: a copy of the numeric state */
 
 typedef struct {                /* header of a serialized FMU state */
     char magic[8];
-    uint32_t version, fmi, type, nx, nu, np, nz, ny, ns, nd, name_len, token_len;
+    uint32_t version, fmi, type, nx, nu, np, nz, ny, ns, nxd, ndoubles, name_len, token_len;
 } fm_serial_header;
 
 const char *const fm_log_category_names[FM_LOG_NCATEGORIES] = {
@@ -271,6 +284,7 @@ static double *var_ptr(fm_instance *I, const fm_variable *v) {
     case FM_PARAMETER:  return &I->p[v->index];
     case FM_OUTPUT:     return &I->y[v->index];
     case FM_SOLVER:     return &I->s[v->index];
+    case FM_DISCRETE:   return &I->xd[v->index];
     }
     return NULL;
 }
@@ -293,6 +307,13 @@ static int call(fm_instance *I, const fm_kernel *k, const double *const *args, i
     return k->eval(I->arg, I->res, I->iw, I->w, 0);
 }
 
+/* The common arguments (t, x, u, p, z, xd) of every kernel; u and xd are the
+ * instance's. */
+static void base_args(const fm_instance *I, const double **args, const double *t, const double *x,
+                      const double *p, const double *z) {
+    args[0] = t; args[1] = x; args[2] = I->u; args[3] = p; args[4] = z; args[5] = I->xd;
+}
+
 static int all_finite(const double *v, int n) {
     int i;
     for (i = 0; i < n; i++) if (!isfinite(v[i])) return 0;
@@ -302,9 +323,9 @@ static int all_finite(const double *v, int n) {
 /* One call of the Newton kernel: zout from zguess at parameters p. */
 static int newton(fm_instance *I, double t, const double *x, const double *p,
                   const double *zguess, double *zout) {
-    const double *args[5];
-    args[0] = &t; args[1] = x; args[2] = I->u; args[3] = p; args[4] = zguess;
-    if (call(I, &I->m->solve, args, 5, &zout, 1)) return 0;
+    const double *args[6];
+    base_args(I, args, &t, x, p, zguess);
+    if (call(I, &I->m->solve, args, 6, &zout, 1)) return 0;
     return all_finite(zout, I->m->nz);
 }
 
@@ -313,11 +334,11 @@ static int newton(fm_instance *I, double t, const double *x, const double *p,
 static int converged(fm_instance *I, double t, const double *x, const double *p, const double *z,
                      int *worst, double *worst_r) {
     const fm_model *m = I->m;
-    const double *args[5];
+    const double *args[6];
     double ratio_max = -1;
     int k, ok = 1;
-    args[0] = &t; args[1] = x; args[2] = I->u; args[3] = p; args[4] = z;
-    if (call(I, &m->resid, args, 5, &I->r, 1))
+    base_args(I, args, &t, x, p, z);
+    if (call(I, &m->resid, args, 6, &I->r, 1))
         for (k = 0; k < m->nz; k++) I->r[k] = NAN;
     for (k = 0; k < m->nz; k++) {
         double tol = m->resid_tol * (1 + fabs(m->z_nominal ? m->z_nominal[k] : 1.0));
@@ -380,11 +401,11 @@ static int solve_z(fm_instance *I, double t, const double *x, double *z) {
 /* 0 if all assertions hold at (t, x, z), else 1 with I->msg set. */
 static int check_asserts(fm_instance *I, double t, const double *x, const double *z) {
     const fm_model *m = I->m;
-    const double *args[5];
+    const double *args[6];
     int k;
     if (m->na == 0 || !m->asserts.eval) return 0;
-    args[0] = &t; args[1] = x; args[2] = I->u; args[3] = I->p; args[4] = z;
-    if (call(I, &m->asserts, args, 5, &I->a, 1)) {
+    base_args(I, args, &t, x, I->p, z);
+    if (call(I, &m->asserts, args, 6, &I->a, 1)) {
         snprintf(I->msg, sizeof I->msg, "the assertions could not be evaluated at t = %g", t);
         return 1;
     }
@@ -403,7 +424,7 @@ static int check_asserts(fm_instance *I, double t, const double *x, const double
  * Returns 0 on success, else 1 with I->msg set (z unchanged then). */
 static int evaluate(fm_instance *I, double t, const double *x, double *z, double *xdot, double *y) {
     const fm_model *m = I->m;
-    const double *args[5];
+    const double *args[6];
     char buf[32];
     int i;
 
@@ -416,9 +437,9 @@ static int evaluate(fm_instance *I, double t, const double *x, double *z, double
     }
     if (check_asserts(I, t, x, z)) return 1;
 
-    args[0] = &t; args[1] = x; args[2] = I->u; args[3] = I->p; args[4] = z;
+    base_args(I, args, &t, x, I->p, z);
     if (m->nx > 0) {
-        if (call(I, &m->ode, args, 5, &xdot, 1)) {
+        if (call(I, &m->ode, args, 6, &xdot, 1)) {
             snprintf(I->msg, sizeof I->msg, "the state derivatives could not be evaluated at t = %g", t);
             return 1;
         }
@@ -431,7 +452,7 @@ static int evaluate(fm_instance *I, double t, const double *x, double *z, double
         }
     }
     if (y && m->ny > 0) {
-        if (call(I, &m->out, args, 5, &y, 1)) {
+        if (call(I, &m->out, args, 6, &y, 1)) {
             snprintf(I->msg, sizeof I->msg, "the outputs could not be evaluated at t = %g", t);
             return 1;
         }
@@ -449,12 +470,12 @@ static int evaluate(fm_instance *I, double t, const double *x, double *z, double
 /* x = start(t, x, u, p, z): the initial states from the parameters. */
 static int eval_start(fm_instance *I) {
     const fm_model *m = I->m;
-    const double *args[5];
+    const double *args[6];
     char buf[32];
     int i;
     if (m->nx == 0 || !m->start.eval) return 0;
-    args[0] = &I->t; args[1] = I->x; args[2] = I->u; args[3] = I->p; args[4] = I->z;
-    if (call(I, &m->start, args, 5, &I->xs, 1)) {
+    base_args(I, args, &I->t, I->x, I->p, I->z);
+    if (call(I, &m->start, args, 6, &I->xs, 1)) {
         snprintf(I->msg, sizeof I->msg, "the start values of the states could not be evaluated");
         return 1;
     }
@@ -478,7 +499,8 @@ static int update_quiet(fm_instance *I) {
     return 0;
 }
 
-/* Warn about calculated values outside their bounds. */
+/* Warn about calculated values outside their bounds: once per variable and
+ * instance (until reset), ignoring excursions within rounding of the bound. */
 static fm_status check_bounds(fm_instance *I, const char *func) {
     const fm_model *m = I->m;
     fm_status st = FM_OK;
@@ -486,21 +508,26 @@ static fm_status check_bounds(fm_instance *I, const char *func) {
     for (i = 0; i < m->nvars; i++) {
         const fm_variable *v = &m->vars[i];
         double val;
-        if (v->kind != FM_STATE && v->kind != FM_DERIVATIVE && v->kind != FM_OUTPUT) continue;
-        if (!v->has_min && !v->has_max) continue;
+        if (v->kind != FM_STATE && v->kind != FM_DERIVATIVE && v->kind != FM_OUTPUT &&
+            v->kind != FM_DISCRETE) continue;
+        if ((!v->has_min && !v->has_max) || I->warned[i]) continue;
         val = *var_ptr(I, v);
-        if (v->has_min && val < v->min) {
-            fm_log(I, FM_WARNING, "%s: %s = %g is below its minimum %g at t = %g", func, v->name, val, v->min, I->t);
+        if (v->has_min && val < v->min - 1e-12 * (1.0 + fabs(v->min))) {
+            fm_log(I, FM_WARNING, "%s: %s = %g is below its minimum %g at t = %g "
+                   "(further violations of this bound are not reported)", func, v->name, val, v->min, I->t);
+            I->warned[i] = 1;
             st = FM_WARNING;
-        } else if (v->has_max && val > v->max) {
-            fm_log(I, FM_WARNING, "%s: %s = %g is above its maximum %g at t = %g", func, v->name, val, v->max, I->t);
+        } else if (v->has_max && val > v->max + 1e-12 * (1.0 + fabs(v->max))) {
+            fm_log(I, FM_WARNING, "%s: %s = %g is above its maximum %g at t = %g "
+                   "(further violations of this bound are not reported)", func, v->name, val, v->max, I->t);
+            I->warned[i] = 1;
             st = FM_WARNING;
         }
     }
     return st;
 }
 
-fm_status fm_update(fm_instance *I, const char *func) {
+fm_status fm_refresh(fm_instance *I, const char *func) {
     if (!I->dirty) return FM_OK;
     if (update_quiet(I)) {
         /* in continuous-time mode the integrator may retry with a smaller step */
@@ -523,8 +550,12 @@ static void set_start_values(fm_instance *I) {
     memset(I->xdot, 0, (size_t)m->nx * sizeof(double));
     memset(I->y, 0, (size_t)m->ny * sizeof(double));
     memcpy(I->p, I->p_default, (size_t)m->np * sizeof(double));
-    for (i = 0; i < m->nvars; i++)
+    for (i = 0; i < m->nvars; i++) {
         if (m->vars[i].kind == FM_INPUT) I->u[m->vars[i].index] = m->vars[i].start;
+        if (m->vars[i].kind == FM_DISCRETE) I->xd[m->vars[i].index] = m->vars[i].start;
+    }
+    I->t_start = I->t;
+    I->k_sample = 0;
     for (i = 0; i < m->nz; i++) I->z[i] = m->z_guess ? m->z_guess[i] : 0.0;
     for (i = 0; i < FM_SOLVER_COUNT; i++) {
         I->s[i] = m->solver_start ? m->solver_start[i] : 1e-6;
@@ -547,9 +578,14 @@ static const char *check_model(const fm_model *m) {
         const fm_variable *v = &m->vars[i];
         int n = v->kind == FM_STATE || v->kind == FM_DERIVATIVE ? m->nx : v->kind == FM_INPUT ? m->nu
               : v->kind == FM_PARAMETER ? m->np : v->kind == FM_OUTPUT ? m->ny
-              : v->kind == FM_SOLVER ? FM_SOLVER_COUNT : 1;
+              : v->kind == FM_SOLVER ? FM_SOLVER_COUNT : v->kind == FM_DISCRETE ? m->nd : 1;
         if (v->index < 0 || v->index >= n) return "a variable index is out of range";
     }
+    if (m->nd < 0) return "nd < 0";
+    if (m->nd > 0 && !m->update.eval) return "nd > 0 but update is NULL";
+    if (m->nd > 0 && !(m->sample_period > 0 && isfinite(m->sample_period)))
+        return "nd > 0 but sample_period is not positive";
+    if (m->nd > 0 && !m->cs_only) return "nd > 0 but cs_only is 0 (samples exist in Co-Simulation only)";
     if (m->nx > 0 && (!m->ode.eval || !m->start.eval)) return "nx > 0 but ode or start is NULL";
     if (m->nz > 0 && (!m->solve.eval || !m->resid.eval || !m->z_guess))
         return "nz > 0 but solve, resid or z_guess is NULL";
@@ -561,8 +597,8 @@ static const char *check_model(const fm_model *m) {
 fm_instance *fm_instantiate(int fmi, fm_type type, const char *func, const char *instance_name,
                             const char *token, const fm_callbacks *cb, int logging_on) {
     const fm_model *m = &FM_MODEL;
-    const fm_kernel *kernels[8];
-    long long sz_arg = 8, sz_res = 3, sz_iw = 0, sz_w = 0;
+    const fm_kernel *kernels[9];
+    long long sz_arg = 9, sz_res = 3, sz_iw = 0, sz_w = 0;
     size_t nd, off = 0;
     const char *bad;
     fm_instance *I;
@@ -578,10 +614,16 @@ fm_instance *fm_instantiate(int fmi, fm_type type, const char *func, const char 
         log_early(cb, instance_name, "%s: inconsistent model table of %s: %s", func, m->name, bad);
         return NULL;
     }
+    if (type == FM_MODEL_EXCHANGE && m->cs_only) {
+        log_early(cb, instance_name, "%s: %s provides Co-Simulation only, not Model Exchange (it has %d "
+                  "discrete-time state%s sampled every %g s, which only its own Co-Simulation step performs)",
+                  func, m->name, m->nd, m->nd == 1 ? "" : "s", m->sample_period);
+        return NULL;
+    }
 
     kernels[nk++] = &m->start; kernels[nk++] = &m->solve; kernels[nk++] = &m->resid;
     kernels[nk++] = &m->ode; kernels[nk++] = &m->out; kernels[nk++] = &m->asserts;
-    kernels[nk++] = &m->fwd; kernels[nk++] = &m->adj;
+    kernels[nk++] = &m->update; kernels[nk++] = &m->fwd; kernels[nk++] = &m->adj;
     for (i = 0; i < nk; i++) {
         long long a = 0, r = 0, iw = 0, w = 0;
         if (!kernels[i]->eval || !kernels[i]->work) continue;
@@ -608,15 +650,20 @@ fm_instance *fm_instantiate(int fmi, fm_type type, const char *func, const char 
     nd = 2u * m->nx + m->nu + 3u * m->np + m->ny + FM_SOLVER_COUNT  /* x xdot u p p_default pk y s */
        + 5u * m->nz + m->na                                          /* z zs ztry zc r, a */
        + (4u + FM_NSTAGE) * m->nx + m->nz + m->ny                    /* x0 xdot0 xs x5 k[], z0 y0 */
-       + 3u * m->nx + 2u * m->nu + 2u * m->np + m->ny;                /* dx dxdot bx du bu dp bp dy */
+       + 3u * m->nx + 2u * m->nu + 2u * m->np + m->ny                 /* dx dxdot bx du bu dp bp dy */
+       + 3u * m->nd                                                   /* xd xd0 xdn */
+       + 2u * (size_t)m->nx * (size_t)m->nx + (4u + FM_ROS_NSTAGE) * m->nx; /* jac lu, ros_* */
     I->name = (char *)fm_alloc(cb, strlen(instance_name) + 1, 1);
     I->block = (double *)fm_alloc(cb, nd, sizeof(double));
-    I->vx = (const fm_variable **)fm_alloc(cb, 2u * m->nx + m->nu + m->np + m->ny, sizeof(fm_variable *));
+    I->vx = (const fm_variable **)fm_alloc(cb, 2u * m->nx + m->nu + m->np + m->ny + m->nd,
+                                           sizeof(fm_variable *));
     I->arg = (const double **)fm_alloc(cb, (size_t)sz_arg, sizeof(double *));
     I->res = (double **)fm_alloc(cb, (size_t)sz_res, sizeof(double *));
     I->iw = (long long *)fm_alloc(cb, (size_t)sz_iw, sizeof(long long));
     I->w = (double *)fm_alloc(cb, (size_t)sz_w, sizeof(double));
-    if (!I->name || !I->block || !I->vx || !I->arg || !I->res || !I->iw || !I->w) {
+    I->piv = (int *)fm_alloc(cb, (size_t)m->nx, sizeof(int));
+    I->warned = (unsigned char *)fm_alloc(cb, (size_t)m->nvars, 1);
+    if (!I->name || !I->block || !I->vx || !I->arg || !I->res || !I->iw || !I->w || !I->piv || !I->warned) {
         log_early(cb, instance_name, "%s: out of memory", func);
         fm_free_instance(I);
         return NULL;
@@ -633,12 +680,17 @@ fm_instance *fm_instantiate(int fmi, fm_type type, const char *func, const char 
     TAKE(I->z0, m->nz); TAKE(I->y0, m->ny);
     TAKE(I->dx, m->nx); TAKE(I->dxdot, m->nx); TAKE(I->bx, m->nx); TAKE(I->du, m->nu);
     TAKE(I->bu, m->nu); TAKE(I->dp, m->np); TAKE(I->bp, m->np); TAKE(I->dy, m->ny);
+    TAKE(I->xd, m->nd); TAKE(I->xd0, m->nd); TAKE(I->xdn, m->nd);
+    TAKE(I->jac, (size_t)m->nx * (size_t)m->nx); TAKE(I->lu, (size_t)m->nx * (size_t)m->nx);
+    for (i = 0; i < FM_ROS_NSTAGE; i++) TAKE(I->ros_u[i], m->nx);
+    TAKE(I->ros_ft, m->nx); TAKE(I->ros_f, m->nx); TAKE(I->ros_y, m->nx); TAKE(I->ros_rhs, m->nx);
 #undef TAKE
 
     I->vdx = I->vx + m->nx;
     I->vu = I->vdx + m->nx;
     I->vp = I->vu + m->nu;
     I->vy = I->vp + m->np;
+    I->vxd = I->vy + m->ny;
     for (i = 0; i < m->nvars; i++) {
         const fm_variable *v = &m->vars[i];
         switch (v->kind) {
@@ -647,6 +699,7 @@ fm_instance *fm_instantiate(int fmi, fm_type type, const char *func, const char 
         case FM_INPUT:      I->vu[v->index] = v; break;
         case FM_PARAMETER:  I->vp[v->index] = v; I->p_default[v->index] = v->start; break;
         case FM_OUTPUT:     I->vy[v->index] = v; break;
+        case FM_DISCRETE:   I->vxd[v->index] = v; break;
         default: break;
         }
     }
@@ -665,11 +718,14 @@ void fm_free_instance(fm_instance *I) {
     fm_dealloc(&cb, I->res);
     fm_dealloc(&cb, I->iw);
     fm_dealloc(&cb, I->w);
+    fm_dealloc(&cb, I->piv);
+    fm_dealloc(&cb, I->warned);
     fm_dealloc(&cb, I);
 }
 
 fm_status fm_reset(fm_instance *I) {
     set_start_values(I);
+    memset(I->warned, 0, (size_t)I->m->nvars);
     I->state = FM_S_INSTANTIATED;
     return FM_OK;
 }
@@ -690,6 +746,7 @@ fm_status fm_setup_experiment(fm_instance *I, const char *func, int tolerance_de
     }
     if (tolerance_defined && !I->solver_set[FM_SOLVER_RTOL]) I->s[FM_SOLVER_RTOL] = tolerance;
     I->t = start_time;
+    I->t_start = start_time;   /* first sample instant */
     I->last_ok_time = start_time;
     I->dirty = 1;
     return FM_OK;
@@ -739,6 +796,15 @@ static int settable(fm_instance *I, const char *func, const fm_variable *v, doub
     case FM_OUTPUT:
         fm_log(I, FM_ERROR, "%s: %s is calculated and cannot be set", func, v->name);
         return 0;
+    case FM_DISCRETE:
+        /* initial = "exact": its start value may be changed before initialization ends */
+        if (!(I->state & early)) {
+            fm_log(I, FM_ERROR, "%s: %s is a discrete-time state; it changes only at its sample instants "
+                   "and cannot be set in state %s (only its start value, before fmi%dExitInitializationMode)",
+                   func, v->name, state_name(I, I->state), I->fmi);
+            return 0;
+        }
+        break;
     case FM_PARAMETER:
     case FM_SOLVER:
         if (v->kind == FM_PARAMETER && !v->tunable && !(I->state & early)) {
@@ -770,6 +836,18 @@ static int settable(fm_instance *I, const char *func, const fm_variable *v, doub
     if (v->kind == FM_SOLVER && v->index == FM_SOLVER_RTOL && !(value > 0)) {
         fm_log(I, FM_ERROR, "%s: %s = %g must be positive", func, v->name, value);
         return 0;
+    }
+    if (v->kind == FM_SOLVER && v->index == FM_SOLVER_METHOD) {
+        if (value != 0 && value != 1) {
+            fm_log(I, FM_ERROR, "%s: %s = %g must be 0 (Dormand-Prince 5(4), explicit) or 1 (RODAS3, "
+                   "L-stable Rosenbrock method for stiff models)", func, v->name, value);
+            return 0;
+        }
+        if (value == 1 && !I->m->fwd.eval) {
+            fm_log(I, FM_ERROR, "%s: %s = 1 needs the Jacobian, but this model provides no directional "
+                   "derivatives", func, v->name);
+            return 0;
+        }
     }
     return 1;
 }
@@ -805,7 +883,7 @@ fm_status fm_get_real(fm_instance *I, const char *func, const unsigned int vr[],
             need = 1;
     }
     if (need) {
-        st = fm_update(I, func);
+        st = fm_refresh(I, func);
         if (st > FM_WARNING) return st;
     }
     for (i = 0; i < n; i++) {
@@ -864,7 +942,7 @@ fm_status fm_get_states(fm_instance *I, const char *func, double x[], size_t nx)
     fm_status st = FM_OK;
     if (!count_ok(I, func, nx, I->m->nx, "states")) return FM_ERROR;
     if (I->state & (FM_S_INSTANTIATED | FM_S_INIT)) {
-        st = fm_update(I, func);
+        st = fm_refresh(I, func);
         if (st > FM_WARNING) return st;
     }
     if (nx > 0) memcpy(x, I->x, nx * sizeof(double));
@@ -874,7 +952,7 @@ fm_status fm_get_states(fm_instance *I, const char *func, double x[], size_t nx)
 fm_status fm_get_derivatives(fm_instance *I, const char *func, double xdot[], size_t nx) {
     fm_status st;
     if (!count_ok(I, func, nx, I->m->nx, "states")) return FM_ERROR;
-    st = fm_update(I, func);
+    st = fm_refresh(I, func);
     if (st > FM_WARNING) return st;
     if (nx > 0) memcpy(xdot, I->xdot, nx * sizeof(double));
     return st;
@@ -940,24 +1018,30 @@ static int dp_step(fm_instance *I, double t, double h, double *err) {
     return 0;
 }
 
-/* Integrate I->x, I->z from I->t to tend. Returns 1 with I->msg on failure. */
-static int integrate(fm_instance *I, double tend) {
+/* Size of the first step: ~1% of the time scale of the solution, from x and
+ * f(t, x) = I->k[0]. */
+static double first_step(const fm_instance *I) {
+    int nx = I->m->nx, i;
+    double d0 = 0, d1 = 0;
+    for (i = 0; i < nx; i++) {
+        double sc = atol_of(I, i) + I->s[FM_SOLVER_RTOL] * fabs(I->x[i]);
+        d0 += (I->x[i] / sc) * (I->x[i] / sc);
+        d1 += (I->k[0][i] / sc) * (I->k[0][i] / sc);
+    }
+    d0 = sqrt(d0 / nx); d1 = sqrt(d1 / nx);
+    return (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+}
+
+/* Integrate I->x, I->z from I->t to tend with Dormand-Prince 5(4).
+ * Returns 1 with I->msg on failure. */
+static int integrate_dp(fm_instance *I, double tend) {
     const fm_model *m = I->m;
-    int nx = m->nx, i, steps = 0;
+    int nx = m->nx, steps = 0;
     double t = I->t, h = I->h_next, err;
     char why[sizeof I->msg];
 
     memcpy(I->k[0], I->xdot, (size_t)nx * sizeof(double));   /* f(t, x): I is up to date */
-    if (!(h > 0)) {   /* first step: ~1% of the time scale of the solution */
-        double d0 = 0, d1 = 0;
-        for (i = 0; i < nx; i++) {
-            double sc = atol_of(I, i) + I->s[FM_SOLVER_RTOL] * fabs(I->x[i]);
-            d0 += (I->x[i] / sc) * (I->x[i] / sc);
-            d1 += (I->k[0][i] / sc) * (I->k[0][i] / sc);
-        }
-        d0 = sqrt(d0 / nx); d1 = sqrt(d1 / nx);
-        h = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
-    }
+    if (!(h > 0)) h = first_step(I);
     while (t < tend) {
         double hmin = 16 * DBL_EPSILON * fmax(1.0, fabs(t)), fac;
         int last = 0;
@@ -970,6 +1054,7 @@ static int integrate(fm_instance *I, double tend) {
         memcpy(I->zs, I->z, (size_t)m->nz * sizeof(double));
         if (dp_step(I, t, h, &err)) {           /* a stage failed: retry smaller */
             memcpy(why, I->msg, sizeof why);
+            I->n_rejected++;
             h *= 0.25;
             if (h < hmin) {
                 snprintf(I->msg, sizeof I->msg, "%.700s (step size underflow at t = %g)", why, t);
@@ -983,6 +1068,9 @@ static int integrate(fm_instance *I, double tend) {
             memcpy(I->x, I->x5, (size_t)nx * sizeof(double));
             memcpy(I->z, I->zs, (size_t)m->nz * sizeof(double));
             memcpy(I->k[0], I->k[FM_NSTAGE - 1], (size_t)nx * sizeof(double));   /* FSAL */
+            I->n_accepted++;
+        } else {
+            I->n_rejected++;
         }
         h *= fac;
         if (h < hmin && t < tend) {
@@ -995,9 +1083,315 @@ static int integrate(fm_instance *I, double tend) {
     return 0;
 }
 
+/* ======================================================================== */
+/* co-simulation: RODAS3, an L-stable Rosenbrock method for stiff models    */
+/* ======================================================================== */
+
+/* RODAS3 from A. Sandu, J. G. Verwer, J. G. Blom, E. J. Spee, G. R. Carmichael,
+ * F. A. Potra, "Benchmarking stiff ODE solvers for atmospheric chemistry
+ * problems II: Rosenbrock solvers", Atmospheric Environment 31(20),
+ * 3459-3472 (1997): 4 stages, order 3 with an embedded order-2 solution, both
+ * L-stable and stiffly accurate. Coefficients of the transformed form
+ * (E. Hairer, G. Wanner, Solving Ordinary Differential Equations II, 2nd ed.,
+ * Springer 1996, section IV.7, eq. (7.25)):
+ *   (I / (h gamma) - J) U_s = f(t + alpha_s h, x + sum_j a_sj U_j)
+ *                             + sum_j (c_sj / h) U_j + gamma_s h df/dt,
+ *   x_new = x + sum_s m_s U_s,   error estimate sum_s e_s U_s,
+ * with J = df/dx at (t, x). (In the classical form gamma_ii = 1/2, b = (5/6,
+ * -1/6, -1/6, 1/2), bhat = (3/4, -1/4, 1/2, 0).) */
+static const double ROS_GAMMA = 0.5;
+static const double ROS_A[FM_ROS_NSTAGE][FM_ROS_NSTAGE - 1] = {
+    { 0 }, { 0 }, { 2, 0 }, { 2, 0, 1 } };
+static const double ROS_C[FM_ROS_NSTAGE][FM_ROS_NSTAGE - 1] = {
+    { 0 }, { 4 }, { 1, -1 }, { 1, -1, -8.0 / 3 } };
+static const double ROS_M[FM_ROS_NSTAGE] = { 2, 0, 1, 1 };
+static const double ROS_E[FM_ROS_NSTAGE] = { 0, 0, 0, 1 };
+static const double ROS_ALPHA[FM_ROS_NSTAGE] = { 0, 0, 1, 1 };        /* sum_j alpha_sj */
+static const double ROS_GAMMA_S[FM_ROS_NSTAGE] = { 0.5, 1.5, 0, 0 };  /* sum_j gamma_sj */
+static const int ROS_NEWF[FM_ROS_NSTAGE] = { 0, 0, 1, 1 };  /* 0: f of the previous stage (stage 1: f(t, x)) */
+
+/* LU factorization with partial pivoting of the n x n column-major matrix a,
+ * in place (unit lower triangle L below the diagonal, U on and above; at step
+ * k rows k and piv[k] were swapped). Returns 0, or k + 1 if column k has no
+ * usable pivot (zero or not finite). */
+static int lu_factor(double *a, int n, int *piv) {
+    int i, j, k;
+    for (k = 0; k < n; k++) {
+        int p = k;
+        double amax = fabs(a[k + (size_t)k * n]);
+        for (i = k + 1; i < n; i++) {
+            if (fabs(a[i + (size_t)k * n]) > amax) {
+                amax = fabs(a[i + (size_t)k * n]);
+                p = i;
+            }
+        }
+        piv[k] = p;
+        if (!(amax > 0) || !isfinite(amax)) return k + 1;
+        if (p != k) {
+            for (j = 0; j < n; j++) {
+                double tmp = a[k + (size_t)j * n];
+                a[k + (size_t)j * n] = a[p + (size_t)j * n];
+                a[p + (size_t)j * n] = tmp;
+            }
+        }
+        for (i = k + 1; i < n; i++) a[i + (size_t)k * n] /= a[k + (size_t)k * n];
+        for (j = k + 1; j < n; j++) {
+            double akj = a[k + (size_t)j * n];
+            if (akj == 0) continue;
+            for (i = k + 1; i < n; i++) a[i + (size_t)j * n] -= a[i + (size_t)k * n] * akj;
+        }
+    }
+    return 0;
+}
+
+/* Solve (LU) x = b in place, with the factors and interchanges of lu_factor. */
+static void lu_solve(const double *a, int n, const int *piv, double *b) {
+    int i, k;
+    for (k = 0; k < n; k++) {
+        if (piv[k] != k) {
+            double tmp = b[k];
+            b[k] = b[piv[k]];
+            b[piv[k]] = tmp;
+        }
+    }
+    for (k = 0; k < n; k++)
+        for (i = k + 1; i < n; i++) b[i] -= a[i + (size_t)k * n] * b[k];
+    for (k = n - 1; k >= 0; k--) {
+        b[k] /= a[k + (size_t)k * n];
+        for (i = 0; i < k; i++) b[i] -= a[i + (size_t)k * n] * b[k];
+    }
+}
+
+/* I->jac = d xdot / d x at (t, x, z), exact, one column per call of the fwd
+ * kernel (z eliminated there by the implicit function theorem). Returns 1
+ * with I->msg set on failure. */
+static int jacobian(fm_instance *I, double t, const double *x, const double *z) {
+    const fm_model *m = I->m;
+    const double *args[9];
+    double *res[2];
+    char buf[32];
+    int nx = m->nx, i, j;
+    memset(I->dx, 0, (size_t)nx * sizeof(double));
+    memset(I->du, 0, (size_t)m->nu * sizeof(double));
+    memset(I->dp, 0, (size_t)m->np * sizeof(double));
+    base_args(I, args, &t, x, I->p, z);
+    args[6] = I->dx; args[7] = I->du; args[8] = I->dp;
+    res[1] = I->dy;
+    for (j = 0; j < nx; j++) {
+        double *col = I->jac + (size_t)j * nx;
+        I->dx[j] = 1;
+        res[0] = col;
+        if (call(I, &m->fwd, args, 9, res, 2)) {
+            snprintf(I->msg, sizeof I->msg, "the Jacobian could not be evaluated at t = %g", t);
+            return 1;
+        }
+        I->dx[j] = 0;
+        for (i = 0; i < nx; i++) {
+            if (!isfinite(col[i])) {
+                snprintf(I->msg, sizeof I->msg, "the Jacobian element d der(%s) / d %s is not finite at t = %g",
+                         xname(I, i, buf, sizeof buf), I->vx[j] ? I->vx[j]->name : "?", t);
+                return 1;
+            }
+        }
+    }
+    I->n_jac++;
+    return 0;
+}
+
+/* I->ros_ft = df/dt at (t, x) by a forward difference (the kernels have no
+ * time seed; zero for autonomous models), f0 = f(t, x); z warm-started in
+ * I->zs. Returns 1 with I->msg set on failure. */
+static int time_derivative(fm_instance *I, double t, const double *x, const double *f0) {
+    int i;
+    double dt = sqrt(DBL_EPSILON) * fmax(1.0, fabs(t)), tp = t + dt;
+    dt = tp - t;   /* exactly representable */
+    if (evaluate(I, tp, x, I->zs, I->ros_ft, NULL)) return 1;
+    for (i = 0; i < I->m->nx; i++) I->ros_ft[i] = (I->ros_ft[i] - f0[i]) / dt;
+    return 0;
+}
+
+/* One trial RODAS3 step of size h from (t, x = I->x) with f(t, x) = I->k[0],
+ * J = I->jac and df/dt = I->ros_ft; stage z's are warm-started in I->zs.
+ * Result: I->x5 and the scaled error norm *err. Returns 1 (I->msg set) if the
+ * iteration matrix is singular or a stage could not be evaluated. */
+static int ros_step(fm_instance *I, double t, double h, double *err) {
+    int nx = I->m->nx, s, j, i, bad;
+    size_t nn = (size_t)nx * (size_t)nx;
+    double ghinv = 1 / (h * ROS_GAMMA), sum = 0;
+    const double *f = I->k[0];
+    char buf[32];
+
+    for (i = 0; i < (int)nn; i++) I->lu[i] = -I->jac[i];
+    for (i = 0; i < nx; i++) I->lu[i + (size_t)i * nx] += ghinv;
+    if ((bad = lu_factor(I->lu, nx, I->piv)) != 0) {
+        snprintf(I->msg, sizeof I->msg, "the Rosenbrock iteration matrix I/(h gamma) - J is singular "
+                 "(column %d) at t = %g with h = %g", bad - 1, t, h);
+        return 1;
+    }
+    for (s = 0; s < FM_ROS_NSTAGE; s++) {
+        double *u = I->ros_u[s];
+        if (ROS_NEWF[s]) {
+            for (i = 0; i < nx; i++) {
+                double acc = 0;
+                for (j = 0; j < s; j++) acc += ROS_A[s][j] * I->ros_u[j][i];
+                I->ros_y[i] = I->x[i] + acc;
+            }
+            if (evaluate(I, t + ROS_ALPHA[s] * h, I->ros_y, I->zs, I->ros_f, NULL)) return 1;
+            f = I->ros_f;
+        }
+        for (i = 0; i < nx; i++) {
+            double acc = 0;
+            for (j = 0; j < s; j++) acc += ROS_C[s][j] * I->ros_u[j][i];
+            u[i] = f[i] + acc / h + ROS_GAMMA_S[s] * h * I->ros_ft[i];
+        }
+        lu_solve(I->lu, nx, I->piv, u);
+    }
+    for (i = 0; i < nx; i++) {
+        double xn = I->x[i], e = 0, sc;
+        for (s = 0; s < FM_ROS_NSTAGE; s++) {
+            xn += ROS_M[s] * I->ros_u[s][i];
+            e += ROS_E[s] * I->ros_u[s][i];
+        }
+        if (!isfinite(xn)) {
+            snprintf(I->msg, sizeof I->msg, "%s is not finite after a Rosenbrock step at t = %g with h = %g",
+                     xname(I, i, buf, sizeof buf), t, h);
+            return 1;
+        }
+        I->x5[i] = xn;
+        sc = atol_of(I, i) + I->s[FM_SOLVER_RTOL] * fmax(fabs(I->x[i]), fabs(xn));
+        sum += (e / sc) * (e / sc);
+    }
+    *err = sqrt(sum / nx);
+    return 0;
+}
+
+/* Integrate I->x, I->z from I->t to tend with RODAS3 (same tolerances, step
+ * control and failure handling as integrate_dp; J and df/dt once per
+ * accepted point, reused by rejected trials). Returns 1 with I->msg on failure. */
+static int integrate_ros(fm_instance *I, double tend) {
+    const fm_model *m = I->m;
+    int nx = m->nx, steps = 0, fresh = 1;
+    double t = I->t, h = I->h_next, err;
+    char why[sizeof I->msg];
+
+    memcpy(I->k[0], I->xdot, (size_t)nx * sizeof(double));   /* f(t, x): I is up to date */
+    if (!(h > 0)) h = first_step(I);
+    while (t < tend) {
+        double hmin = 16 * DBL_EPSILON * fmax(1.0, fabs(t)), fac, tn;
+        int last = 0;
+        if (++steps > FM_MAX_STEPS) {
+            snprintf(I->msg, sizeof I->msg, "more than %d internal steps needed between t = %g and %g "
+                     "(reached t = %g with step size %g)", FM_MAX_STEPS, I->t, tend, t, h);
+            return 1;
+        }
+        if (t + h > tend - hmin) { h = tend - t; last = 1; }
+        if (fresh) {   /* a new point: its Jacobian and time derivative */
+            memcpy(I->zs, I->z, (size_t)m->nz * sizeof(double));
+            if (jacobian(I, t, I->x, I->z) || time_derivative(I, t, I->x, I->k[0])) return 1;
+            fresh = 0;
+        }
+        memcpy(I->zs, I->z, (size_t)m->nz * sizeof(double));
+        tn = last ? tend : t + h;
+        /* a trial fails if a stage or f at the new point (the next stage 1) fails */
+        if (ros_step(I, t, h, &err) ||
+            (err <= 1 && evaluate(I, tn, I->x5, I->zs, I->ros_f, NULL))) {
+            memcpy(why, I->msg, sizeof why);
+            I->n_rejected++;
+            h *= 0.25;
+            if (h < hmin) {
+                snprintf(I->msg, sizeof I->msg, "%.700s (step size underflow at t = %g)", why, t);
+                return 1;
+            }
+            continue;
+        }
+        fac = err > 0 ? fmin(5.0, fmax(0.2, 0.9 * pow(err, -1.0 / 3))) : 5.0;
+        if (err <= 1) {                         /* accept */
+            t = tn;
+            memcpy(I->x, I->x5, (size_t)nx * sizeof(double));
+            memcpy(I->z, I->zs, (size_t)m->nz * sizeof(double));
+            memcpy(I->k[0], I->ros_f, (size_t)nx * sizeof(double));
+            I->n_accepted++;
+            fresh = 1;
+        } else {
+            I->n_rejected++;
+        }
+        h *= fac;
+        if (h < hmin && t < tend) {
+            snprintf(I->msg, sizeof I->msg, "step size underflow at t = %g (h = %g, error norm %g)", t, h, err);
+            return 1;
+        }
+    }
+    I->t = tend;
+    I->h_next = h;
+    return 0;
+}
+
+/* Integrate I->x, I->z from I->t to tend with the method cs_method selects. */
+static int integrate(fm_instance *I, double tend) {
+    return I->s[FM_SOLVER_METHOD] == 1 ? integrate_ros(I, tend) : integrate_dp(I, tend);
+}
+
+/* ======================================================================== */
+/* co-simulation: sample instants of the discrete-time states               */
+/* ======================================================================== */
+
+/* Two times closer than this are the same instant (sample instants against
+ * communication points). */
+static double time_tol(double t) { return 1e-9 * (1 + fabs(t)); }
+
+/* t_k = t_start + k * sample_period, computed from k (no accumulated sums). */
+static double sample_time(const fm_instance *I, long long k) {
+    return I->t_start + (double)k * I->m->sample_period;
+}
+
+/* Perform every sample instant t_k in [I->t, tend) -- the start included,
+ * tend excluded, both with the tolerance time_tol -- in order; I is up to
+ * date at I->t on entry and at the last instant on return. At each t_k: the
+ * continuous states are integrated to t_k (nothing to do if t_k is I->t),
+ * z, xdot, y are brought up to date there with the held inputs, then
+ * xd = update(t, x, u, p, z, xd), and the model is evaluated again with
+ * the new xd (the integration continues from a consistent point).
+ * Returns 1 with I->msg set on failure. */
+static int sample_until(fm_instance *I, double tend) {
+    const fm_model *m = I->m;
+    const double *args[6];
+    int i;
+    for (;;) {
+        double tk = sample_time(I, I->k_sample);
+        if (!(tk < tend - time_tol(tend))) return 0;
+        if (tk > I->t + time_tol(I->t)) {
+            if (m->nx > 0) {
+                if (integrate(I, tk)) return 1;
+            } else {
+                I->t = tk;
+            }
+            I->dirty = 1;
+            if (update_quiet(I)) return 1;
+        }
+        base_args(I, args, &I->t, I->x, I->p, I->z);
+        if (call(I, &m->update, args, 6, &I->xdn, 1)) {
+            snprintf(I->msg, sizeof I->msg, "the discrete-state update could not be evaluated at sample "
+                     "instant %lld (t = %g)", I->k_sample, I->t);
+            return 1;
+        }
+        for (i = 0; i < m->nd; i++) {
+            if (!isfinite(I->xdn[i])) {
+                snprintf(I->msg, sizeof I->msg, "the update of %s = %g at sample instant %lld (t = %g) is "
+                         "not finite", I->vxd[i] ? I->vxd[i]->name : "?", I->xdn[i], I->k_sample, I->t);
+                return 1;
+            }
+        }
+        memcpy(I->xd, I->xdn, (size_t)m->nd * sizeof(double));
+        I->k_sample++;
+        I->dirty = 1;
+        if (update_quiet(I)) return 1;
+    }
+}
+
 fm_status fm_do_step(fm_instance *I, const char *func, double tc, double h) {
     const fm_model *m = I->m;
     double t0 = I->t, h0 = I->h_next;
+    long long k0 = I->k_sample;
     int dirty0 = I->dirty, fail;
     fm_status st;
 
@@ -1014,10 +1408,14 @@ fm_status fm_do_step(fm_instance *I, const char *func, double tc, double h) {
     memcpy(I->z0, I->z, (size_t)m->nz * sizeof(double));
     memcpy(I->xdot0, I->xdot, (size_t)m->nx * sizeof(double));
     memcpy(I->y0, I->y, (size_t)m->ny * sizeof(double));
+    memcpy(I->xd0, I->xd, (size_t)m->nd * sizeof(double));
+    I->n_accepted = I->n_rejected = I->n_jac = 0;
 
     /* inputs are held constant over the step; integration starts from a
-     * consistent point (t, x, z, xdot); outputs are evaluated at t + h */
+     * consistent point (t, x, z, xdot); the sample instants in [t, t + h)
+     * split it (sample_until); outputs are evaluated at t + h */
     fail = update_quiet(I);
+    if (!fail && m->nd > 0) fail = sample_until(I, t0 + h);
     if (!fail && m->nx > 0) fail = integrate(I, t0 + h);
     if (!fail) {
         I->t = t0 + h;
@@ -1034,11 +1432,17 @@ fm_status fm_do_step(fm_instance *I, const char *func, double tc, double h) {
         memcpy(I->z, I->z0, (size_t)m->nz * sizeof(double));
         memcpy(I->xdot, I->xdot0, (size_t)m->nx * sizeof(double));
         memcpy(I->y, I->y0, (size_t)m->ny * sizeof(double));
+        memcpy(I->xd, I->xd0, (size_t)m->nd * sizeof(double));
+        I->k_sample = k0;
         I->last_ok_time = t0;
         I->last_step_status = FM_DISCARD;
         return FM_DISCARD;
     }
     I->last_ok_time = I->t;
+    if (m->nx > 0)
+        fm_log_call(I, "%s: %s, %ld internal steps accepted, %ld rejected, %ld Jacobians", func,
+                    I->s[FM_SOLVER_METHOD] == 1 ? "RODAS3" : "Dormand-Prince 5(4)",
+                    I->n_accepted, I->n_rejected, I->n_jac);
     st = check_bounds(I, func);
     I->last_step_status = st;
     return st;
@@ -1067,16 +1471,18 @@ static int check_refs(fm_instance *I, const char *func, const unsigned int unkno
     for (i = 0; i < nu; i++) {
         const fm_variable *v = lookup(I, func, unknowns[i]);
         if (!v) return 0;
-        if (!is_known(v) && v->kind != FM_DERIVATIVE && v->kind != FM_OUTPUT) {
+        if (!is_known(v) && v->kind != FM_DERIVATIVE && v->kind != FM_OUTPUT && v->kind != FM_DISCRETE) {
             fm_log(I, FM_ERROR, "%s: unknown %s (value reference %u) must be a derivative, an output, "
-                   "a state, an input or a parameter", func, v->name, v->vr);
+                   "a discrete state, a state, an input or a parameter", func, v->name, v->vr);
             return 0;
         }
     }
     return 1;
 }
 
-/* The element of (a_x, a_u, a_p) or (a_xdot, a_y) that belongs to variable v. */
+/* The element of (a_x, a_u, a_p) or (a_xdot, a_y) that belongs to variable v;
+ * NULL for a discrete state (held between samples: its derivative with
+ * respect to every known is 0). */
 static double *slot(const fm_variable *v, double *ax, double *au, double *ap, double *axdot, double *ay) {
     switch (v->kind) {
     case FM_STATE:      return &ax[v->index];
@@ -1097,7 +1503,7 @@ static fm_status derivative_prepare(fm_instance *I, const char *func, const fm_k
         return FM_ERROR;
     }
     if (!check_refs(I, func, unknowns, nu, knowns, nk)) return FM_ERROR;
-    st = fm_update(I, func);
+    st = fm_refresh(I, func);
     return st > FM_WARNING ? FM_ERROR : st;
 }
 
@@ -1106,7 +1512,7 @@ fm_status fm_directional_derivative(fm_instance *I, const char *func,
                                     const unsigned int knowns[], size_t n_knowns,
                                     const double seed[], double sensitivity[]) {
     const fm_model *m = I->m;
-    const double *args[8];
+    const double *args[9];
     double *res[2];
     fm_status st = derivative_prepare(I, func, &m->fwd, "directional", unknowns, n_unknowns, knowns, n_knowns);
     size_t i;
@@ -1116,16 +1522,17 @@ fm_status fm_directional_derivative(fm_instance *I, const char *func,
     memset(I->dp, 0, (size_t)m->np * sizeof(double));
     for (i = 0; i < n_knowns; i++)
         *slot(find_var(m, knowns[i]), I->dx, I->du, I->dp, NULL, NULL) += seed[i];
-    args[0] = &I->t; args[1] = I->x; args[2] = I->u; args[3] = I->p; args[4] = I->z;
-    args[5] = I->dx; args[6] = I->du; args[7] = I->dp;
+    base_args(I, args, &I->t, I->x, I->p, I->z);
+    args[6] = I->dx; args[7] = I->du; args[8] = I->dp;
     res[0] = I->dxdot; res[1] = I->dy;
-    if (call(I, &m->fwd, args, 8, res, 2)) {
+    if (call(I, &m->fwd, args, 9, res, 2)) {
         fm_log(I, FM_ERROR, "%s: the directional derivative could not be evaluated at t = %g", func, I->t);
         return FM_ERROR;
     }
     for (i = 0; i < n_unknowns; i++) {
         const fm_variable *v = find_var(m, unknowns[i]);
-        sensitivity[i] = *slot(v, I->dx, I->du, I->dp, I->dxdot, I->dy);
+        const double *d = slot(v, I->dx, I->du, I->dp, I->dxdot, I->dy);
+        sensitivity[i] = d ? *d : 0.0;
         if (!isfinite(sensitivity[i])) {
             fm_log(I, FM_ERROR, "%s: the derivative of %s is not finite at t = %g", func, v->name, I->t);
             return FM_ERROR;
@@ -1139,7 +1546,7 @@ fm_status fm_adjoint_derivative(fm_instance *I, const char *func,
                                 const unsigned int knowns[], size_t n_knowns,
                                 const double seed[], double sensitivity[]) {
     const fm_model *m = I->m;
-    const double *args[7];
+    const double *args[8];
     double *res[3];
     fm_status st = derivative_prepare(I, func, &m->adj, "adjoint", unknowns, n_unknowns, knowns, n_knowns);
     size_t i;
@@ -1151,12 +1558,14 @@ fm_status fm_adjoint_derivative(fm_instance *I, const char *func,
     memset(I->dx, 0, (size_t)m->nx * sizeof(double));
     memset(I->du, 0, (size_t)m->nu * sizeof(double));
     memset(I->dp, 0, (size_t)m->np * sizeof(double));
-    for (i = 0; i < n_unknowns; i++)
-        *slot(find_var(m, unknowns[i]), I->dx, I->du, I->dp, I->dxdot, I->dy) += seed[i];
-    args[0] = &I->t; args[1] = I->x; args[2] = I->u; args[3] = I->p; args[4] = I->z;
-    args[5] = I->dxdot; args[6] = I->dy;
+    for (i = 0; i < n_unknowns; i++) {
+        double *b = slot(find_var(m, unknowns[i]), I->dx, I->du, I->dp, I->dxdot, I->dy);
+        if (b) *b += seed[i];
+    }
+    base_args(I, args, &I->t, I->x, I->p, I->z);
+    args[6] = I->dxdot; args[7] = I->dy;
     res[0] = I->bx; res[1] = I->bu; res[2] = I->bp;
-    if (call(I, &m->adj, args, 7, res, 3)) {
+    if (call(I, &m->adj, args, 8, res, 3)) {
         fm_log(I, FM_ERROR, "%s: the adjoint derivative could not be evaluated at t = %g", func, I->t);
         return FM_ERROR;
     }
@@ -1176,13 +1585,19 @@ fm_status fm_adjoint_derivative(fm_instance *I, const char *func,
 /* ======================================================================== */
 
 static size_t state_doubles(const fm_model *m) {
-    return 1 + 2u * m->nx + m->nu + m->np + m->nz + m->ny + 2u * FM_SOLVER_COUNT + 5;
+    return 1 + 2u * m->nx + m->nu + m->np + m->nz + m->ny + 2u * FM_SOLVER_COUNT + 5
+         + m->nd + 2;   /* xd, t_start, k_sample */
 }
 
 static void move_d(double *b, size_t *k, double *v, int n, int save) {
     if (save) memcpy(b + *k, v, (size_t)n * sizeof(double));
     else memcpy(v, b + *k, (size_t)n * sizeof(double));
     *k += (size_t)n;
+}
+
+static void move_ll(double *b, size_t *k, long long *v, int save) {   /* exact below 2^53 */
+    if (save) b[*k] = (double)*v; else *v = (long long)b[*k];
+    (*k)++;
 }
 
 static void move_i(double *b, size_t *k, int *v, int n, int save) {
@@ -1210,6 +1625,9 @@ static void transfer(fm_instance *I, double *b, int save) {
     move_i(b, &k, &I->dirty, 1, save);
     move_i(b, &k, &I->last_step_status, 1, save);
     move_i(b, &k, I->solver_set, FM_SOLVER_COUNT, save);
+    move_d(b, &k, I->xd, m->nd, save);
+    move_d(b, &k, &I->t_start, 1, save);
+    move_ll(b, &k, &I->k_sample, save);
 }
 
 static const fm_fmu_state *valid_state(fm_instance *I, const char *func, const void *state) {
@@ -1297,7 +1715,8 @@ fm_status fm_serialize(fm_instance *I, const char *func, const void *state, unsi
     h.fmi = (uint32_t)I->fmi; h.type = (uint32_t)S->type;
     h.nx = (uint32_t)m->nx; h.nu = (uint32_t)m->nu; h.np = (uint32_t)m->np;
     h.nz = (uint32_t)m->nz; h.ny = (uint32_t)m->ny; h.ns = FM_SOLVER_COUNT;
-    h.nd = (uint32_t)S->n;
+    h.nxd = (uint32_t)m->nd;
+    h.ndoubles = (uint32_t)S->n;
     h.name_len = (uint32_t)strlen(m->name);
     h.token_len = (uint32_t)strlen(m->token);
     memcpy(buffer, &h, sizeof h); off += sizeof h;
@@ -1332,11 +1751,11 @@ fm_status fm_deserialize(fm_instance *I, const char *func, const unsigned char b
         h.token_len != strlen(m->token) || memcmp(token, m->token, h.token_len) != 0 ||
         h.nx != (uint32_t)m->nx || h.nu != (uint32_t)m->nu || h.np != (uint32_t)m->np ||
         h.nz != (uint32_t)m->nz || h.ny != (uint32_t)m->ny || h.ns != FM_SOLVER_COUNT ||
-        h.nd != state_doubles(m)) {
+        h.nxd != (uint32_t)m->nd || h.ndoubles != state_doubles(m)) {
         fm_log(I, FM_ERROR, "%s: serialized state is for model %.*s token %.*s (nx %u, nu %u, np %u, nz %u, "
-               "ny %u), this is %s token %s (nx %d, nu %d, np %d, nz %d, ny %d)", func,
-               (int)h.name_len, name, (int)h.token_len, token, h.nx, h.nu, h.np, h.nz, h.ny,
-               m->name, m->token, m->nx, m->nu, m->np, m->nz, m->ny);
+               "ny %u, nd %u), this is %s token %s (nx %d, nu %d, np %d, nz %d, ny %d, nd %d)", func,
+               (int)h.name_len, name, (int)h.token_len, token, h.nx, h.nu, h.np, h.nz, h.ny, h.nxd,
+               m->name, m->token, m->nx, m->nu, m->np, m->nz, m->ny, m->nd);
         return FM_ERROR;
     }
     if (h.type != (uint32_t)I->type) {

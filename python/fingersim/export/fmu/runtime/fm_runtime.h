@@ -128,8 +128,9 @@ fm_status fm_get_real(fm_instance *I, const char *func, const unsigned int vr[],
  * OK for n == 0, else an error naming the first value reference. */
 fm_status fm_no_variables(fm_instance *I, const char *func, const char *type_name,
                           const unsigned int vr[], size_t n);
-/* Evaluate now if anything changed (z, xdot, y). */
-fm_status fm_update(fm_instance *I, const char *func);
+/* Evaluate now if anything changed (z, xdot, y). (Not "fm_update": that is
+ * the generated discrete-state update kernel.) */
+fm_status fm_refresh(fm_instance *I, const char *func);
 
 /* ---- model exchange --------------------------------------------------- */
 
@@ -142,7 +143,10 @@ fm_status fm_get_event_indicators(fm_instance *I, const char *func, double g[], 
 
 /* ---- co-simulation ---------------------------------------------------- */
 
-/* Integrate over [t, t + h]. On FM_DISCARD the instance is back at t. */
+/* Integrate over [t, t + h] with the method of the solver setting cs_method,
+ * performing the sample instants of the discrete states in [t, t + h) on the
+ * way (see fm_runtime.c). On FM_DISCARD the instance is back at t (x, z, xd,
+ * sample counter, step size proposal restored). */
 fm_status fm_do_step(fm_instance *I, const char *func, double current_time, double h);
 double fm_time(const fm_instance *I);
 double fm_last_successful_time(const fm_instance *I);

@@ -285,7 +285,8 @@ fmi2Status fmi2EnterEventMode(fmi2Component c) {
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) {
     BEGIN("fmi2NewDiscreteStates", MASK_NewDiscreteStates, "fmi2NewDiscreteStates()");
     NONNULL(eventInfo, 1);
-    /* no discrete states, no time events */
+    /* no time events: Model Exchange exists only for models without
+     * discrete-time states (those are cs_only, see fm_model.h) */
     eventInfo->newDiscreteStatesNeeded = fmi2False;
     eventInfo->terminateSimulation = fmi2False;
     eventInfo->nominalsOfContinuousStatesChanged = fmi2False;

@@ -468,7 +468,7 @@ fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
     BEGIN("fmi3EvaluateDiscreteStates", MASK_DiscreteStates, "fmi3EvaluateDiscreteStates()");
     (void)func;
     (void)I;
-    return fmi3OK;   /* there are no discrete states */
+    return fmi3OK;   /* samples of discrete-time states happen inside fmi3DoStep only */
 }
 
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
@@ -482,7 +482,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
     NONNULL(valuesOfContinuousStatesChanged, 1);
     NONNULL(nextEventTimeDefined, 1);
     NONNULL(nextEventTime, 1);
-    *discreteStatesNeedUpdate = fmi3False;   /* no discrete states, no time events */
+    *discreteStatesNeedUpdate = fmi3False;   /* no time events; samples happen inside fmi3DoStep */
     *terminateSimulation = fmi3False;
     *nominalsOfContinuousStatesChanged = fmi3False;
     *valuesOfContinuousStatesChanged = fmi3False;
