@@ -5,7 +5,10 @@ from fmpy import read_model_description
 from fingersim.fmurun import run_fmu
 from fingersim.models import MODELS
 
-CASES = [(m, v, iface) for m in MODELS for v in (2, 3) for iface in ("cs", "me")]
+#: models with discrete-time states are Co-Simulation only
+_CS_ONLY = {m for m, build in MODELS.items() if build().discretes}
+CASES = [(m, v, iface) for m in MODELS for v in (2, 3) for iface in ("cs", "me")
+         if iface == "cs" or m not in _CS_ONLY]
 #: samples per reference (the default experiment is resampled to this many intervals)
 N_INTERVALS = 240
 

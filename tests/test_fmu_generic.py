@@ -14,6 +14,9 @@ from fingersim.models import MODELS
 from fmi_driver import Driver, ERROR, OK, status_of
 
 CASES = [(m, v) for m in MODELS for v in (2, 3)]
+#: models with discrete-time states are Co-Simulation only
+CS_ONLY = {m for m, build in MODELS.items() if build().discretes}
+KIND_CASES = [(m, v, k) for m, v in CASES for k in ("CS", "ME") if k == "CS" or m not in CS_ONLY]
 
 
 def _path(fmu_dir, model, version):
@@ -35,7 +38,8 @@ def test_layout_sources_and_both_interfaces(fmu_dir, model, version):
     import zipfile
     path = _path(fmu_dir, model, version)
     md = read_model_description(str(path))
-    assert md.modelExchange is not None and md.coSimulation is not None
+    assert md.coSimulation is not None
+    assert (md.modelExchange is None) == (model in CS_ONLY)
     names = zipfile.ZipFile(path).namelist()
     plat = "linux64" if version == 2 else "x86_64-linux"
     assert f"binaries/{plat}/{model}.so" in names
@@ -78,8 +82,7 @@ def _float_vars(md, causality):
     return [v for v in md.modelVariables if v.causality == causality and v.type in ("Real", "Float64")]
 
 
-@pytest.mark.parametrize("model,version", CASES)
-@pytest.mark.parametrize("kind", ["CS", "ME"])
+@pytest.mark.parametrize("model,version,kind", KIND_CASES)
 def test_nan_input_and_parameter_rejected_with_message(fmu_dir, model, version, kind):
     path = _path(fmu_dir, model, version)
     md = read_model_description(str(path))
@@ -102,6 +105,28 @@ def test_nan_input_and_parameter_rejected_with_message(fmu_dir, model, version, 
         assert all(np.isfinite(d.get(*outs)))
     finally:
         d.free()
+
+
+@pytest.mark.parametrize("model,version", [c for c in CASES if c[0] in CS_ONLY])
+def test_cs_only_model_refuses_model_exchange(fmu_dir, model, version):
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Model
+    from fmpy.fmi3 import FMU3Model
+    path = _path(fmu_dir, model, version)
+    md = read_model_description(str(path))
+    d = extract(str(path))
+    messages = []
+    if version == 2:
+        from fingersim.fmilog import fmi2_callbacks
+        fmu = FMU2Model(guid=md.guid, unzipDirectory=d, modelIdentifier=model, instanceName="me")
+        cb = fmi2_callbacks(lambda st, cat, msg: messages.append(msg))
+        with pytest.raises(Exception, match="nstantiate"):
+            fmu.instantiate(callbacks=cb)
+    else:
+        fmu = FMU3Model(guid=md.guid, unzipDirectory=d, modelIdentifier=model, instanceName="me")
+        with pytest.raises(Exception, match="nstantiate"):
+            fmu.instantiate(logMessage=lambda env, st, cat, msg: messages.append(msg.decode()))
+    assert any("Co-Simulation only" in m for m in messages), messages
 
 
 @pytest.mark.parametrize("model,version", CASES)
@@ -144,8 +169,7 @@ def _set_states(d, x):
     d.fmu.setContinuousStates(x.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), len(x))
 
 
-@pytest.mark.parametrize("model,version", CASES)
-@pytest.mark.parametrize("kind", ["CS", "ME"])
+@pytest.mark.parametrize("model,version,kind", KIND_CASES)
 def test_directional_derivatives_match_finite_differences(fmu_dir, model, version, kind):
     """d(derivatives, outputs) / d(states, inputs) against central differences.
 
