@@ -94,6 +94,7 @@ def cmd_modelica(args):
 
 def cmd_all(args):
     cmd_build(argparse.Namespace(model=None, fmi=[2, 3], out=args.fmu_dir))
+    cmd_modelica(argparse.Namespace(out=str(repo_root() / "modelica")))
     rc = cmd_validate(argparse.Namespace(dir=args.fmu_dir))
     if rc:
         raise UserError("FMU validation reported problems (see above)")
@@ -115,7 +116,8 @@ def parser():
     s.add_argument("name", help=f"one of {', '.join(STUDIES)}, all")
     s.add_argument("--results", default="results")
     s.add_argument("--fmu-dir", default="fmu")
-    a = sub.add_parser("all", help="build, validate and run every study (what `make demo` runs)")
+    a = sub.add_parser("all", help="build the FMUs, regenerate the Modelica package, validate, "
+                                   "run every study (what `make demo` runs)")
     a.add_argument("--results", default="results")
     a.add_argument("--fmu-dir", default="fmu")
     return p
