@@ -14,7 +14,7 @@ import rumoca  # noqa: E402  (a test dependency: installed by `make test`)
 from fingersim.export import modelica as mo  # noqa: E402
 from fingersim.model import Model  # noqa: E402
 from fingersim.models import MODELS, linkage  # noqa: E402
-from fingersim.simulate import simulate  # noqa: E402
+from fingersim.simulate import Simulator, simulate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELICA = ROOT / "modelica"
@@ -62,25 +62,60 @@ def _grid(ex):
     return np.minimum(g, ex.stop_time)
 
 
+def _rows(t, grid):
+    """Row of each grid time in a rumoca result: the first of the rows reported at that time.
+
+    At an event rumoca reports the values before it (at t_k minus a few ulp) and after it
+    (at t_k); the first is the left limit, which is fingersim's value at a sample instant
+    (outputs evaluated with the held xd(k) before the update). At the start time rumoca
+    reports only the values after the first sample (see :func:`_reference`).
+    """
+    t = np.asarray(t)
+    idx = []
+    for tk in grid:
+        near = np.nonzero(np.abs(t - tk) < 1e-9)[0]
+        idx.append(int(near[0]) if len(near) else int(np.argmin(np.abs(t - tk))))
+    return np.array(idx)
+
+
+def _reference(flat, grid):
+    """fingersim's run of a flat model on ``grid``; with discrete states, at the start time
+    the right limit (the outputs after the first sample's update), which is what rumoca
+    reports there: it has no row before the event at the start time."""
+    ref = simulate(flat, grid)
+    if flat.discretes:
+        sim = Simulator(flat)
+        t0, u0 = float(grid[0]), np.zeros(len(flat.inputs))
+        x0 = sim.initial_state(t0, u0)
+        _, _, z0 = sim.evaluate(t0, x0, u0)
+        sim.xd = np.array(sim.fun["update"](t0, x0, u0, sim.p, z0, sim.xd)).ravel()
+        y0, _, _ = sim.evaluate(t0, x0, u0)
+        for v, val in zip(flat.outputs, y0):
+            ref[v.name][0] = val
+    return ref
+
+
+def _simulate_rumoca(session, path, cls, ex):
+    m = session.load(str(path), model=cls)
+    return m.simulate((ex.start_time, ex.stop_time), dt=ex.interval,
+                      config=rumoca.SimConfig(rtol=ex.tolerance, atol=ex.tolerance * 1e-2))
+
+
 @pytest.fixture(scope="module")
 def runs(session, examples):
     """Each example simulated once with rumoca at its experiment annotation, and by CasADi."""
     out = {}
     for name, ex in examples.items():
-        m = session.load(str(PKG / "Examples" / f"{name}.mo"), model=f"{mo.PACKAGE}.Examples.{name}")
-        res = m.simulate((ex.start_time, ex.stop_time), dt=ex.interval,
-                         config=rumoca.SimConfig(rtol=ex.tolerance, atol=ex.tolerance * 1e-2))
+        res = _simulate_rumoca(session, PKG / "Examples" / f"{name}.mo", f"{mo.PACKAGE}.Examples.{name}", ex)
         grid = _grid(ex)
-        t = np.asarray(res.time)
-        idx = np.array([int(np.argmin(np.abs(t - tk))) for tk in grid])
-        assert np.max(np.abs(t[idx] - grid)) < 1e-9, name
-        ref = simulate(ex.flat_model(), grid)
-        out[name] = (res, idx, ref)
+        idx = _rows(res.time, grid)
+        assert np.max(np.abs(np.asarray(res.time)[idx] - grid)) < 1e-9, name
+        out[name] = (res, idx, _reference(ex.flat_model(), grid))
     return out
 
 
 def _signals(ex):
-    for inst, comp in ex.components:
+    for inst, comp in ex.components:   # (fingersim's run does not record discrete states)
         for v in [s for s in comp.states if s.output] + comp.outputs:
             yield inst, comp, v
 
@@ -147,21 +182,29 @@ def test_example_simulates(runs, name):
         assert np.all(np.isfinite(np.asarray(res[n]))), n
 
 
-@pytest.mark.parametrize("name", EXAMPLES)
-def test_example_agrees_with_casadi(runs, examples, name):
-    """Every output of every component within 1e-6 of its max magnitude.
-
-    Measured (rumoca 0.10.2): LinkagePaperRun 1.1e-9 (Ax3), NoLoadInverseDynamics
-    0 (exact), NoLoadForwardDynamics 4.3e-9 (domega_dip, a stiff joint: c/I ~ 2000/s).
-    """
-    res, idx, ref = runs[name]
+def _worst_deviation(res, idx, ref, signals):
+    """(max over signals of max |rumoca - fingersim| / max |fingersim|, signal name)."""
     worst = (0.0, "")
-    for inst, _, v in _signals(examples[name]):
+    for inst, _, v in signals:
         ours = np.asarray(res[f"{inst}.{v.name}"])[idx]
         theirs = ref[f"{inst}_{v.name}"]
         scale = np.max(np.abs(theirs))
         dev = np.max(np.abs(ours - theirs)) / scale if scale > 0 else np.max(np.abs(ours))
         worst = max(worst, (dev, f"{inst}.{v.name}"))
+    return worst
+
+
+@pytest.mark.parametrize("name", EXAMPLES)
+def test_example_agrees_with_casadi(runs, examples, name):
+    """Every output of every component within 1e-6 of its max magnitude.
+
+    Measured (rumoca 0.10.2): LinkagePaperRun 1.1e-9 (Ax3), NoLoadInverseDynamics
+    0 (exact), NoLoadForwardDynamics 6.0e-9 (domega_dip, a stiff joint: c/I ~ 2000/s),
+    VelocityControllerStep 1.9e-9 (motor.current; the sampled controller.command agrees
+    to 2.2e-16 at every sample instant, compared on the rows before the events).
+    """
+    res, idx, ref = runs[name]
+    worst = _worst_deviation(res, idx, ref, _signals(examples[name]))
     assert worst[0] < REL_TOL, worst
 
 
@@ -367,3 +410,112 @@ def test_implicit_without_input_is_integrated_on_the_manifold(models):
     for v in m.implicits:
         assert f"der({v.name}) = " in text and f"Real {v.name}(" in text
     assert "constraint manifold" in text and math.isfinite(len(text))
+
+
+# ----------------------------------------------------------- sampled blocks
+def test_sampled_block_form(models):
+    """Discrete states: ``discrete Real`` with fixed start values, one when-clause updating them
+    from the left limits pre() of the discrete states and inputs, outputs of the current values."""
+    m = models["VelocityController"]
+    assert mo._class_path(m.name) == f"{mo.PACKAGE}.Control.{m.name}"
+    text = mo.block_text(m, mo._class_path(m.name))
+    code = text.split("\nequation\n")[1].split("  annotation(")[0]
+    when = code.split("  when sample(sample_start, sample_period) then\n")[1].split("  end when;")[0]
+    for v in m.discretes:
+        assert f"  discrete Real {v.name}(" in text and f"start={mo._num(v.start)}, fixed=true" in text
+        assert f"\n    {v.name} = " in "\n" + when
+    for v in m.discretes:
+        assert f"pre({v.name})" in when
+    for v in m.inputs:   # through a protected copy: rumoca compiles no pre() of a top-level input
+        assert f"pre({v.name}_left)" in when and f"  {v.name}_left = {v.name};" in code
+    outside = re.sub(r"//[^\n]*", "", code.replace(when, ""))
+    assert "pre(" not in outside
+    for v in m.outputs:
+        assert f"  {v.name} = " in outside
+    assert f'final parameter Real sample_period(final quantity="Time", final unit="s") = ' \
+           f'{mo._num(m.sample_period)}' in text
+    assert "Discrete (sampled) states" in text and "anti-windup" in text
+
+
+def _sampled_chain_models():
+    """Two sampled blocks in series (the second reads the first's feedthrough output) and a
+    continuous block integrating the second's output: the sampled semantics end to end."""
+    from fingersim.models import sources
+    ts = 1e-3
+    src = sources.step_source("ChainSignal", "a lagged step", [
+        ("w", 0.2, 1.0, 4.5 * ts, 5 * ts, "1", "the driving signal", None)])
+    a = Model("SampledA", "first sampled block")
+    a.sample_period = ts
+    u = a.add_input("u", 0.0, "1", "input")
+    xa = a.add_discrete_state("xa", 0.5, "1", "state of A", output=True)
+    a.set_update("xa", 0.5 * xa + u + 1.0)
+    a.add_output("ya", 2.0 * xa + u, "1", "output with feedthrough")
+    a.validate()
+    b = Model("SampledB", "second sampled block (nonlinear, shared subexpressions)")
+    b.sample_period = ts
+    ub = b.add_input("u", 0.0, "1", "input")
+    xb = b.add_discrete_state("xb", -0.3, "1", "first state of B")
+    xb2 = b.add_discrete_state("xb2", 0.1, "1", "second state of B")
+    s = ca.sin(xb + ub)
+    b.set_update("xb", 0.8 * xb + 0.1 * s * s + 0.05 * ub * xb2)
+    b.set_update("xb2", xb2 - 0.2 * s + 0.01 * ub)
+    b.add_output("yb", xb - 0.5 * xb2 + 0.1 * ub, "1", "output")
+    b.validate()
+    c = Model("ContinuousC", "first-order lag of B's output")
+    uc = c.add_input("u", 0.0, "1", "input")
+    v = c.add_state("v", 0.0, "1", "lagged signal", output=True)
+    c.set_derivative("v", (uc - v) / 3e-3)
+    c.add_output("dv", (uc - v) / 3e-3, "1/s", "rate of the lagged signal")
+    c.validate()
+    return src, a, b, c
+
+
+def test_chained_sampled_blocks_agree_with_fingersim(tmp_path):
+    """rumoca against fingersim on a grid twice as fine as the samples (from t0 = 2.5 ms: the
+    example sets sample_start = t0): at every sample the
+    rows before the event (and at the start time the values after the first update), and the
+    points between samples; the second block must update from the first's output before
+    its update (pre(u)), the continuous block must integrate the held value after it."""
+    src, a, b, c = _sampled_chain_models()
+    files = mo.package_files({m.name: m for m in (a, b, c)})
+    P = mo.PACKAGE
+    files[f"{P}/Sources/{src.name}.mo"] = mo.block_text(src, f"{P}.Sources.{src.name}")
+    files[f"{P}/Sources/package.mo"] = mo._package_text(f"{P}.Sources", "sources", "<html></html>")
+    files[f"{P}/Sources/package.order"] = src.name + "\n"
+    ex = mo.Example("SampledChain", "two sampled blocks and a continuous one",
+                    [("src", src), ("a", a), ("b", b), ("c", c)],
+                    {"a.u": "src.w", "b.u": "a.ya", "c.u": "b.yb"}, start_time=2.5e-3,
+                    stop_time=0.0425, interval=5e-4)
+    ex.paths = {"src": f"{P}.Sources.{src.name}", "a": mo._class_path(a.name), "b": mo._class_path(b.name),
+                "c": mo._class_path(c.name)}
+    files[f"{P}/Examples/{ex.name}.mo"] = mo.example_text(ex)
+    files[f"{P}/Examples/package.mo"] = mo._package_text(f"{P}.Examples", "examples", "<html></html>")
+    files[f"{P}/Examples/package.order"] = ex.name + "\n"
+    files[f"{P}/package.order"] = "Interfaces\nSources\nBlocks\nExamples\n"
+    for rel, text in files.items():
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text(text)
+    assert "discrete FingerSim.Interfaces.RealOutput xa(" in files[f"{P}/Blocks/SampledA.mo"]
+    assert "  discrete Real upd1 " in files[f"{P}/Blocks/SampledB.mo"]
+    assert "SampledB b(sample_start = 0.0025)" in files[f"{P}/Examples/{ex.name}.mo"]
+    res = _simulate_rumoca(rumoca.Session(roots=[str(tmp_path)]), tmp_path / P / "Examples" / f"{ex.name}.mo",
+                           f"{P}.Examples.{ex.name}", ex)
+    grid = _grid(ex)
+    idx = _rows(res.time, grid)
+    assert np.max(np.abs(np.asarray(res.time)[idx] - grid)) < 1e-9
+    ref = _reference(ex.flat_model(), grid)
+    # the start time is a real test of the right limit: the first update changes every output
+    assert abs(ref["a_ya"][0] - simulate(ex.flat_model(), grid)["a_ya"][0]) > 0.5
+    worst = _worst_deviation(res, idx, ref, _signals(ex))
+    assert worst[0] < REL_TOL, worst
+
+
+def test_controller_example_is_exact_at_the_samples(runs, examples, models):
+    """The sampled command equals fingersim's at every sample instant (no integration in it:
+    measured 2.2e-16 relative) and the run saturates, so the anti-windup path is exercised."""
+    name = f"{models['VelocityController'].name}Step"
+    res, idx, ref = runs[name]
+    ours, theirs = np.asarray(res["controller.command"])[idx], ref["controller_command"]
+    assert np.max(np.abs(ours - theirs)) <= 1e-12 * np.max(np.abs(theirs))
+    cmax = next(v.start for v in models["VelocityController"].parameters if v.name == "command_max")
+    assert np.count_nonzero(theirs >= cmax) > 50

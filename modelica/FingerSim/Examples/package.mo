@@ -2,5 +2,5 @@
 // Do not edit: edit the Python model definition and regenerate.
 within FingerSim;
 package Examples "Runs that reproduce the paper cases"
-  annotation(Documentation(info="<html><p>Runs that reproduce the paper cases; each carries an experiment annotation.</p><ul><li><code>LinkagePaperRun</code>: Underactuated finger linkage at the paper&#x27;s constant crank rate (Tables 2-4)</li><li><code>NoLoadInverseDynamics</code>: Muscle torques of the no-load flexion (inverse dynamics driven by the motion law)</li><li><code>NoLoadForwardDynamics</code>: Forward dynamics driven by the no-load muscle torques: follows the motion law</li></ul></html>"));
+  annotation(Documentation(info="<html><p>Runs that reproduce the paper cases; each carries an experiment annotation.</p><ul><li><code>LinkagePaperRun</code>: Underactuated finger linkage at the paper&#x27;s constant crank rate (Tables 2-4)</li><li><code>NoLoadInverseDynamics</code>: Muscle torques of the no-load flexion (inverse dynamics driven by the motion law)</li><li><code>NoLoadForwardDynamics</code>: Forward dynamics driven by the no-load muscle torques: follows the motion law</li><li><code>VelocityControllerStep</code>: VelocityController driven by a reference step (sampled-data semantics)</li></ul></html>"));
 end Examples;

@@ -30,6 +30,35 @@ integration drifted from the manifold. Otherwise ``0 = r`` is written as
 it is (with the guesses as start values).
 
 Linear unknowns ``A v = b`` are written row by row as linear equations.
+
+Discrete states
+---------------
+fingersim samples at ``t_k = t0 + k Ts``: the outputs at t_k are evaluated
+with the held ``xd(k)``, then ``xd(k+1) = h(t_k, x, u, p, z, xd(k))``; the
+held value is left-continuous (``xd(k+1)`` on ``(t_k, t_k+1]``, the
+continuous states integrate with it). A Modelica discrete variable is
+right-continuous, so the block writes the same signal as
+
+    discrete Real xd(start = xd0, fixed = true);
+    when sample(sample_start, sample_period) then
+      xd = h(time, x, pre(u), p, pre(xd));
+    end when;
+    y = g(time, x, u, p, z, xd);
+
+It equals fingersim's signal on every open interval between samples, and
+its left limit at t_k (the tool's pre-event value) is fingersim's value at
+t_k. The update reads the left limits ``pre()`` of the inputs too, so that
+"all outputs are evaluated before any update" also holds for a chain of
+sampled blocks (a block reading another block's sampled output sees
+``g(xd(k))``, not its new value); for a continuous input ``pre(u) = u``.
+rumoca 0.10 compiles no ``pre()`` of a top-level input (a block on its own),
+so the update reads ``pre(u_left)`` of a protected copy ``u_left = u``.
+An output computed from the held ``pre(xd)`` (or a separately held copy)
+would match fingersim at the post-event points instead, but it would lag by
+one sample on every interval, which a continuous consumer (a motor driven
+by the command) integrates. The shared subexpressions of the update are
+discrete intermediates assigned inside the when-clause. Updates that use
+implicit unknowns are not supported (their left limits are not available).
 """
 
 from __future__ import annotations
@@ -57,6 +86,7 @@ SUBPACKAGES = {
     "FingerDynamics": "Dynamics",
     "FingerInverseDynamics": "Dynamics",
     "DCMotor": "Actuators",
+    "VelocityController": "Control",
 }
 DEFAULT_SUBPACKAGE = "Blocks"
 
@@ -67,6 +97,7 @@ _SUBPACKAGE_DOC = {
     "Linkage": "Prosthetic-finger linkages",
     "Dynamics": "Rigid-body dynamics of the finger",
     "Actuators": "Drives of the prosthetic finger",
+    "Control": "Sampled-data (discrete-time) controllers",
     "Blocks": "Further fingersim models",
     "Examples": "Runs that reproduce the paper cases",
 }
@@ -430,7 +461,8 @@ def _html_table(rows, head):
 
 #: the variable kinds the generator writes
 _KIND_TEXT = {"parameter": "parameter", "input": "input (RealInput)", "state": "state",
-              "implicit": "implicit unknown", "linear": "linear unknown", "output": "output (RealOutput)"}
+              "implicit": "implicit unknown", "linear": "linear unknown", "output": "output (RealOutput)",
+              "discrete": "discrete state (sampled)"}
 
 
 def _documentation(model, form, extra_vars=()):
@@ -442,6 +474,8 @@ def _documentation(model, form, extra_vars=()):
             kind = "state, output (RealOutput)"
         if v.kind == "implicit" and form == "manifold":
             kind = "implicit unknown, integrated on the constraint manifold"
+        if v.kind == "discrete" and v.output:
+            kind = "discrete state (sampled), output (RealOutput)"
         start = v.start
         rows.append((v.name, kind, v.unit, v.display_unit or "", _fmt(start), _fmt(v.min), _fmt(v.max),
                      v.description))
@@ -471,6 +505,23 @@ def _documentation(model, form, extra_vars=()):
             "algebraic equations 0 = r with the guesses as start values. A tool that solves them from "
             "the start values at each point may find another solution than the one near the "
             "previous point (limitation).</p>")
+    if model.discretes:
+        parts.append(
+            "<h4>Discrete (sampled) states</h4>"
+            f"<p>The discrete states {e(', '.join(v.name for v in model.discretes))} are updated every "
+            f"sample_period = {model.sample_period:g} s at time = sample_start + k sample_period "
+            "(k = 0, 1, ...; fingersim samples from the start of the simulation, so set sample_start "
+            "to the experiment's start time) by the when-clause <code>when sample(sample_start, "
+            "sample_period) then xd = h(time, x, pre(u), p, pre(xd)); end when;</code>, and "
+            "held in between. The outputs are continuous-time equations of the held values. This "
+            "reproduces fingersim's sampled semantics (at a sample instant the outputs are evaluated "
+            "with the held xd(k), then xd(k+1) = h(..., xd(k)) is computed from the inputs at that "
+            "instant): fingersim's value at a sample instant is the left limit (the value before the "
+            "event) here, and between samples both agree. The update reads the left limits pre() of "
+            "the inputs, so that a chain of sampled blocks updates from the values before the event, "
+            "as fingersim does; for continuous inputs pre(u) = u (through the protected copies "
+            "u_left = u: rumoca 0.10 compiles no pre() of a top-level input). sample_period is final: the "
+            "update expressions are designed for it.</p>")
     if model.linear_systems:
         parts.append("<h4>Linear systems</h4><ul>" + "".join(
             f"<li>{e(ls.description)}: {e(', '.join(ls.names))}</li>" for ls in model.linear_systems)
@@ -535,6 +586,28 @@ def block_text(model, class_path):
         h_start[v.name] = pr.add(model.state_start(v.name))
     h_assert = [pr.add(a.condition) for a in model.assertions]
 
+    discretes = model.discretes
+    h_upd, upd, left_inputs = [], None, []
+    if discretes:
+        ts_name, t0_name = _sample_parameter_names(model)
+        names.update((ts_name, t0_name))
+        hx = model.update_expr()
+        used = {e.name() for e in ca.symvar(hx)}
+        if used & {v.name for v in model.implicits}:
+            raise ModelicaExportError(f"{model.name}: sample updates that use implicit unknowns are not "
+                                      "supported by the Modelica generator")
+        # the update reads the left limits of the discrete states and of the inputs, the inputs
+        # through protected copies (rumoca 0.10 compiles no pre() of a top-level input)
+        usyms = dict(symbols)
+        for v in discretes:
+            usyms[v.sym.name()] = f"pre({v.name})"
+        for v in model.inputs:
+            if v.name in used:
+                left_inputs.append((v, fresh(v.name + "_left")))
+                usyms[v.sym.name()] = f"pre({left_inputs[-1][1]})"
+        upd = ExpressionPrinter(usyms, temp_prefix="upd", reserved=names)
+        h_upd = [upd.add(hx[k]) for k in range(len(discretes))]
+
     _, _, r = model.explicit()
     z = model.vec("implicit")
     h_res = [pr.add(r[k]) for k in range(r.shape[0])]
@@ -555,16 +628,25 @@ def block_text(model, class_path):
         drift_name = fresh("constraint_drift")
         h_drift = pr.add(drift)
     pr.finish()
+    if upd is not None:
+        upd.reserved = set(names) | {n for n, _ in pr.temporaries}
+        upd.finish()
 
     L = [HEADER + f"within {within};", f"block {cname} {_string(model.description)}"]
     P = L.append
     for v in model.parameters:
         P(f"  parameter Real {v.name}{_attrs(v)} = {_num(v.start)} {_string(v.description)};")
+    if discretes:
+        P(f'  final parameter Real {ts_name}(final quantity="Time", final unit="s") = '
+          f'{_num(model.sample_period)} "sample period of the discrete states (final: the updates are '
+          'designed for it)";')
+        P(f'  parameter Real {t0_name}(final quantity="Time", final unit="s") = {_num(model.start_time)} '
+          '"first sample instant (fingersim samples from the start of the simulation)";')
     ins = model.inputs
     for k, v in enumerate(ins):
         P(f"  {PACKAGE}.Interfaces.RealInput {v.name}{_attrs(v)} {_string(v.description)}")
         P(f"    {_placement(k, len(ins), 'left')};")
-    outs = [v for v in states if v.output] + list(outputs)
+    outs = [v for v in states if v.output] + [v for v in discretes if v.output] + list(outputs)
     n_out = len(outs) + (1 if form == "manifold" else 0)
     init_eqs = []
     for k, v in enumerate(outs):
@@ -576,7 +658,10 @@ def block_text(model, class_path):
             else:
                 extra = [f"start={_num(_eval_start(model, v.name))}", "fixed=false"]
                 init_eqs.append(f"  {v.name} = {pr.text(h_start[v.name])};")
-        P(f"  {PACKAGE}.Interfaces.RealOutput {v.name}{_attrs(v, extra)} {_string(v.description)}")
+        pfx = ""
+        if v.kind == "discrete":
+            extra, pfx = [f"start={_num(v.start)}", "fixed=true"], "discrete "
+        P(f"  {pfx}{PACKAGE}.Interfaces.RealOutput {v.name}{_attrs(v, extra)} {_string(v.description)}")
         P(f"    {_placement(k, n_out, 'right')};")
     if form == "manifold":
         desc = "largest absolute residual of the implicit equations (drift from the constraint manifold)"
@@ -592,6 +677,10 @@ def block_text(model, class_path):
             extra = [f"start={_num(_eval_start(model, v.name))}", "fixed=false"]
             init_eqs.append(f"  {v.name} = {pr.text(h_start[v.name])};")
         P(f"  Real {v.name}{_attrs(v, extra)} {_string(v.description)};")
+    for v in discretes:
+        if not v.output:
+            P(f"  discrete Real {v.name}{_attrs(v, [f'start={_num(v.start)}', 'fixed=true'])} "
+              f"{_string(v.description)};")
     for v in model.implicits:
         extra = [f"start={_num(v.start)}"]
         if form == "manifold":
@@ -599,14 +688,19 @@ def block_text(model, class_path):
         P(f"  Real {v.name}{_attrs(v, extra)} {_string(v.description)};")
     for v in model.linears:
         P(f"  Real {v.name}{_attrs(v)} {_string(v.description)};")
-    if pr.temporaries or zdot_names:
+    if pr.temporaries or zdot_names or (upd is not None and (upd.temporaries or left_inputs)):
         P("protected")
+    for v, alias in left_inputs:
+        desc = f"copy of the input {v.name}: the sample update reads its left limit"
+        P(f"  Real {alias}{_attrs(v)} {_string(desc)};")
     for zn, v in zip(zdot_names, model.implicits):
         du = _per_second(v.unit)
         attrs = f'(final unit="{du}")' if du else ""
         P(f"  Real {zn}{attrs} {_string('time derivative of ' + v.name)};")
     for name, _ in pr.temporaries:
         P(f"  Real {name} \"intermediate (shared subexpression)\";")
+    for name, _ in (upd.temporaries if upd is not None else ()):
+        P(f"  discrete Real {name} \"intermediate of the sample update (shared subexpression)\";")
     if form == "manifold":
         for k in range(len(h_res)):
             init_eqs.append(f"  0 = {pr.text(h_res[k])} "
@@ -636,9 +730,24 @@ def block_text(model, class_path):
     elif form == "algebraic":
         for k, h in enumerate(h_res):
             P(f"  0 = {pr.text(h)} {_string(model.residuals[k][1])};")
+    if discretes:
+        for v, alias in left_inputs:
+            P(f"  {alias} = {v.name};")
+        P("  // sample update from the left limits: xd(k+1) = h(time, x, pre(u), p, pre(xd))")
+        P(f"  when sample({t0_name}, {ts_name}) then")
+        for name, text in upd.temporaries:
+            P(f"    {name} = {text};")
+        for v, h in zip(discretes, h_upd):
+            P(f"    {v.name} = {upd.text(h)};")
+        P("  end when;")
     for v, h in zip(outputs, h_out):
         P(f"  {v.name} = {pr.text(h)};")
     extra_rows = []
+    if discretes:
+        extra_rows.append((ts_name, "final parameter", "s", "", _fmt(model.sample_period), "", "",
+                           "sample period of the discrete states"))
+        extra_rows.append((t0_name, "parameter", "s", "", _fmt(model.start_time), "", "",
+                           "first sample instant"))
     if form == "manifold":
         extra_rows.append((drift_name, "output (RealOutput)", "", "", "", "", "",
                            "max_k |r_k|: drift from the constraint manifold"))
@@ -646,6 +755,19 @@ def block_text(model, class_path):
     P(f"    Documentation(info={_string(_documentation(model, form, extra_rows))}));")
     P(f"end {cname};")
     return "\n".join(L) + "\n"
+
+
+def _sample_parameter_names(model):
+    """Names of the sample-period and first-sample parameters of a block with discrete states."""
+    taken = {v.name for v in model.variables} | MODELICA_KEYWORDS
+    out = []
+    for base in ("sample_period", "sample_start"):
+        n = base
+        while n in taken:
+            n = n + "_"
+        taken.add(n)
+        out.append(n)
+    return tuple(out)
 
 
 def _per_second(unit):
@@ -719,7 +841,7 @@ class Example:
                     raise ModelicaExportError(
                         f"example {self.name}: {inst}.{v.name} is connected to {src}, which is not an "
                         "output of an earlier component")
-            for v in m.outputs + [s for s in m.states if s.output]:
+            for v in m.outputs + [s for s in m.states + m.discretes if s.output]:
                 outs.add(f"{inst}.{v.name}")
             seen.add(inst)
         return self
@@ -760,6 +882,16 @@ class Example:
                 new.append(flat.add_state(pre + v.name, x0, v.unit, v.description,
                                           display_unit=v.display_unit, min=v.min, max=v.max,
                                           output=v.output, nominal=v.nominal))
+            if m.discretes:
+                if flat.sample_period is not None and flat.sample_period != m.sample_period:
+                    raise ModelicaExportError(
+                        f"example {self.name}: {inst} samples every {m.sample_period:g} s, an earlier "
+                        f"component every {flat.sample_period:g} s (one sample period per example)")
+                flat.sample_period = m.sample_period
+            for v in m.discretes:
+                old.append(v.sym)
+                new.append(flat.add_discrete_state(pre + v.name, v.start, v.unit, v.description,
+                                                   display_unit=v.display_unit, output=v.output))
             for v in m.implicits:
                 old.append(v.sym)
                 new.append(flat.add_implicit(pre + v.name, v.start, v.unit, v.description,
@@ -775,6 +907,11 @@ class Example:
             for v in m.states:
                 flat.set_derivative(pre + v.name, sub(m.der(v.name)))
                 signal[f"{inst}.{v.name}"] = flat.variable(pre + v.name).sym
+            hx = m.update_expr()
+            for k, v in enumerate(m.discretes):
+                flat.set_update(pre + v.name, sub(hx[k]))
+                if v.output:
+                    signal[f"{inst}.{v.name}"] = flat.variable(pre + v.name).sym
             for e, desc in m.residuals:
                 flat.add_residual(sub(e), f"{inst}: {desc}")
             for v in m.outputs:
@@ -848,9 +985,67 @@ def examples(models):
             ex.paths = {"motion": _class_path(law.name, "Sources"), "inverse": _class_path(inv.name),
                         "load": _class_path(zero.name, "Sources"), "finger": _class_path(fwd.name)}
             out.append(ex)
+    ctl = models.get("VelocityController")
+    if ctl is not None and ctl.discretes:
+        out.append(_controller_example(ctl, models.get("DCMotor")))
     for ex in out:
         ex.check()
     return out
+
+
+#: the reference step of the controller example (plant output units, e.g. m/s of the fingertip)
+CONTROLLER_STEP = 0.05
+
+
+def _controller_example(ctl, motor=None):
+    """The sampled controller driven by a reference step and a lagging measurement (and a motor)."""
+    from ..models import sources
+    ts = ctl.sample_period
+    t_step, tau = 10.5 * ts, 20 * ts
+    sigs = []
+    for v in ctl.inputs:
+        if v.name.startswith("reference"):
+            sigs.append((v.name, 0.0, CONTROLLER_STEP, t_step, None, v.unit, v.description, v.display_unit))
+        elif v.name.startswith("measurement"):
+            sigs.append((v.name, 0.0, CONTROLLER_STEP / 2, t_step, tau, v.unit, v.description, v.display_unit))
+        else:
+            sigs.append((v.name, v.start, v.start, t_step, None, v.unit, v.description, v.display_unit))
+    drive = sources.step_source(
+        "ControllerTestSignals", "Reference step and a lagging measurement that settles at half of it",
+        sigs, documentation=(
+            f"A reference step of {CONTROLLER_STEP:g} at t = {t_step:g} s (between two samples, so "
+            "that no tool has to decide on which side of a sample instant it falls) and a measurement "
+            f"that follows it with a first-order lag of {tau:g} s but settles at half of it (the "
+            "open-loop stand-in of a plant with an unrejected load)."))
+    comps = [("signals", drive), ("controller", ctl)]
+    conn = {f"controller.{v.name}": f"signals.{v.name}" for v in ctl.inputs}
+    paths = {"signals": _class_path(drive.name, "Sources"), "controller": _class_path(ctl.name)}
+    doc = (f"The sampled controller {ctl.name} (sample period {ts:g} s) driven by a reference step and a "
+           "measurement that lags it and settles at half of it: the integral of the error grows, the "
+           "command saturates and the anti-windup holds the integrator. The run checks the sampled "
+           "semantics of the generated when-clause against fingersim (the value at a sample instant is "
+           "the one before the update, the left limit here).")
+    cmd = ctl.outputs[0] if ctl.outputs else None
+    if motor is not None and cmd is not None and any(v.unit == cmd.unit for v in motor.inputs):
+        drv = next(v for v in motor.inputs if v.unit == cmd.unit)
+        rest = [v for v in motor.inputs if v is not drv]
+        comps.append(("motor", motor))
+        paths["motor"] = _class_path(motor.name)
+        conn[f"motor.{drv.name}"] = f"controller.{cmd.name}"
+        if rest:
+            load = sources.constant_source(
+                "ZeroMotorLoad", f"Zero further inputs of {motor.name}",
+                [(v.name, 0.0, v.unit, v.description, v.display_unit) for v in rest])
+            comps.insert(-1, ("load", load))
+            paths["load"] = _class_path(load.name, "Sources")
+            conn.update({f"motor.{v.name}": f"load.{v.name}" for v in rest})
+        doc += (f" The command drives {motor.name}.{drv.name} (open loop: the measurement is the signal "
+                "above), so the continuous states integrate the command held between samples, which "
+                "checks the intervals as well.")
+    ex = Example(f"{ctl.name}Step", f"{ctl.name} driven by a reference step (sampled-data semantics)",
+                 comps, conn, stop_time=300 * ts, interval=ts, tolerance=1e-10, documentation=doc)
+    ex.paths = paths
+    return ex
 
 
 def example_text(ex):
@@ -858,7 +1053,10 @@ def example_text(ex):
     L = [HEADER + f"within {PACKAGE}.Examples;", f"model {ex.name} {_string(ex.description)}"]
     for k, (inst, m) in enumerate(ex.components):
         x = -80 + 60 * k
-        L.append(f"  {ex.paths[inst]} {inst} {_string(m.description)}")
+        mod = ""
+        if m.discretes and ex.start_time != m.start_time:   # fingersim samples from the start time
+            mod = f"({_sample_parameter_names(m)[1]} = {_num(ex.start_time)})"
+        L.append(f"  {ex.paths[inst]} {inst}{mod} {_string(m.description)}")
         L.append(f"    annotation(Placement(transformation(extent={{{{{x - 10},-10}},{{{x + 10},10}}}})));")
     L.append("equation")
     for dst, src in ex.connections.items():

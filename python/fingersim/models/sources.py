@@ -15,7 +15,7 @@ import casadi as ca
 
 from ..model import Model
 
-__all__ = ["constant_source", "noload_motion_law", "NOLOAD_RANGE_DEG", "NOLOAD_CYCLES_PER_10S"]
+__all__ = ["constant_source", "step_source", "noload_motion_law", "NOLOAD_RANGE_DEG", "NOLOAD_CYCLES_PER_10S"]
 
 #: flexion ranges of the no-load test (Chen Chen et al. 2013, Section 6), deg: MCP, PIP, DIP
 NOLOAD_RANGE_DEG = (85.0, 105.0, 70.0)
@@ -37,6 +37,39 @@ def constant_source(name, description, signals):
     for sig, value, unit, desc, disp in signals:
         k = m.add_parameter("k_" + sig, value, unit, f"value of {sig}", display_unit=disp, tunable=True)
         m.add_output(sig, k, unit, desc, display_unit=disp)
+    return m.validate()
+
+
+def step_source(name, description, signals, documentation=""):
+    """A source of steps, optionally first-order filtered, one group of parameters per signal.
+
+    Each output is ``initial + (final - initial) s(time)`` with ``s = 0`` before
+    ``step_time`` and, from it on, ``s = 1`` (a step) or ``s = 1 - exp(-(time -
+    step_time) / time_constant)`` (the step response of a first-order lag).
+
+    Parameters
+    ----------
+    name, description : str
+    signals : sequence of tuples
+        ``(signal name, initial, final, step_time, time_constant or None, unit,
+        description, display unit or None)``; the parameters are
+        ``<signal>_initial``, ``<signal>_final``, ``<signal>_step_time`` and
+        (with a time constant) ``<signal>_time_constant``.
+    """
+    m = Model(name, description, documentation=documentation or (
+        "Steps from <signal>_initial to <signal>_final at <signal>_step_time, either sharp or\n"
+        "the response of a first-order lag with <signal>_time_constant."))
+    for sig, initial, final, t_step, tau, unit, desc, disp in signals:
+        a = m.add_parameter(sig + "_initial", initial, unit, f"value of {sig} before the step", display_unit=disp)
+        b = m.add_parameter(sig + "_final", final, unit, f"final value of {sig}", display_unit=disp)
+        ts = m.add_parameter(sig + "_step_time", t_step, "s", f"time of the step of {sig}")
+        if tau:
+            T = m.add_parameter(sig + "_time_constant", tau, "s", f"time constant of the lag of {sig}", min=0.0)
+            m.add_assertion(T > 0, f"{sig}_time_constant must be positive")
+            shape = ca.if_else(m.t >= ts, 1 - ca.exp(-(m.t - ts) / T), 0)
+        else:
+            shape = ca.if_else(m.t >= ts, 1, 0)
+        m.add_output(sig, a + (b - a) * shape, unit, desc, display_unit=disp)
     return m.validate()
 
 
