@@ -10,7 +10,7 @@ from pathlib import Path
 
 __all__ = ["main", "UserError", "STUDIES", "repo_root"]
 
-STUDIES = ("linkage_kinematics", "finger_dynamics", "fmu_benchmark")
+STUDIES = ("linkage_kinematics", "finger_dynamics", "prosthetic_velocity_control", "fmu_benchmark")
 
 
 class UserError(Exception):
@@ -69,6 +69,7 @@ def _load_study(name):
         raise UserError(f"unknown study {name!r}; known: {', '.join(STUDIES)}, all")
     spec = importlib.util.spec_from_file_location(f"fingersim_study_{name}", path)
     mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod   # dataclasses and pickling look the module up by name
     spec.loader.exec_module(mod)
     return mod
 
