@@ -10,7 +10,8 @@ from pathlib import Path
 
 __all__ = ["main", "UserError", "STUDIES", "repo_root"]
 
-STUDIES = ("linkage_kinematics", "finger_dynamics", "prosthetic_velocity_control", "fmu_benchmark")
+STUDIES = ("linkage_kinematics", "finger_dynamics", "hand_kinematics", "prosthetic_velocity_control",
+           "fmu_benchmark")
 
 
 class UserError(Exception):

@@ -87,6 +87,7 @@ SUBPACKAGES = {
     "FingerInverseDynamics": "Dynamics",
     "DCMotor": "Actuators",
     "VelocityController": "Control",
+    "HandKinematics": "Kinematics",
 }
 DEFAULT_SUBPACKAGE = "Blocks"
 
@@ -97,6 +98,7 @@ _SUBPACKAGE_DOC = {
     "Linkage": "Prosthetic-finger linkages",
     "Dynamics": "Rigid-body dynamics of the finger",
     "Actuators": "Drives of the prosthetic finger",
+    "Kinematics": "Kinematics of the human hand (modified Denavit-Hartenberg chains of all five digits)",
     "Control": "Sampled-data (discrete-time) controllers",
     "Blocks": "Further fingersim models",
     "Examples": "Runs that reproduce the paper cases",
@@ -985,6 +987,27 @@ def examples(models):
             ex.paths = {"motion": _class_path(law.name, "Sources"), "inverse": _class_path(inv.name),
                         "load": _class_path(zero.name, "Sources"), "finger": _class_path(fwd.name)}
             out.append(ex)
+    hk = models.get("HandKinematics")
+    if hk is not None:
+        from .. import hand
+        # the circular grasp of Table 4 at half of its largest closure within Table 6
+        free = {j: 0.5 * hand.grasp_max_closure("circular", j) for j in hand.grasp_free_joints("circular")
+                if j.endswith(("_dip", "_ip")) or j == "little_cmc"}
+        q = hand.grasp_posture("circular", free)
+        pose = sources.constant_source(
+            "CircularGraspPose", "Joint angles of the circular grasp (Table 4) at half closure",
+            [(v.name, float(q.get(v.name, 0.0)), v.unit, v.description, v.display_unit)
+             for v in hk.inputs])
+        ex = Example("CircularGrasp", "Fingertip positions of the five digits in a circular grasp",
+                     [("pose", pose), ("hand", hk)], {f"hand.{v.name}": f"pose.{v.name}" for v in hk.inputs},
+                     stop_time=1.0, interval=0.1, tolerance=1e-10,
+                     documentation=("The circular grasp of Chen Chen et al. (2013), Table 4: the distal "
+                                    "joints (and the little finger's CMC) at half of the largest "
+                                    "closure that keeps every dependent joint inside the static ranges "
+                                    "of Table 6, the other joints from the grasp table; the outputs "
+                                    "are the fingertip positions in the hand frame."))
+        ex.paths = {"pose": _class_path(pose.name, "Sources"), "hand": _class_path(hk.name)}
+        out.append(ex)
     ctl = models.get("VelocityController")
     if ctl is not None and ctl.discretes:
         out.append(_controller_example(ctl, models.get("DCMotor")))

@@ -7,15 +7,16 @@ export by being registered here.
 
 from __future__ import annotations
 
-from . import dcmotor, finger_dynamics, linkage
+from . import dcmotor, finger_dynamics, hand_kinematics, linkage
 
-__all__ = ["MODELS", "build", "dcmotor", "finger_dynamics", "linkage"]
+__all__ = ["MODELS", "build", "dcmotor", "finger_dynamics", "hand_kinematics", "linkage"]
 
 MODELS = {
     "UnderactuatedFinger": linkage.build,
     "FingerDynamics": finger_dynamics.build_dynamics,
     "FingerInverseDynamics": finger_dynamics.build_inverse_dynamics,
     "DCMotor": dcmotor.build,
+    "HandKinematics": hand_kinematics.build,
     "VelocityController": lambda: default_velocity_controller(),
 }
 
