@@ -325,10 +325,7 @@ def test_controller_fmu_gives_the_python_commands(designs, key, version, tmp_pat
 
     d = designs[key]
     path = tmp_path / f"fmi{version}" / "VelocityController.fmu"
-    try:
-        build_fmu(fc.velocity_controller_model(d), version, path)
-    except NotImplementedError as e:
-        pytest.skip(f"the FMU exporter does not export discrete states yet: {e}")
+    build_fmu(fc.velocity_controller_model(d), version, path)
     n = 300
     r, y, s = _sequences(d, n, seed=1)
     expected = d.run(r, y, s).reshape(n, -1)
@@ -376,3 +373,150 @@ def test_gain_schedule_over_a_model_state():
     m = fc.velocity_controller_model(d)
     assert [v.name for v in m.inputs][-1] == "schedule"
     assert [v.name for v in m.outputs] == ["command_tau_mcp", "command_tau_pip", "command_tau_dip"]
+
+
+# ------------------------------------------------------- feedforward option
+def _ff_sequences(d, n, seed=0):
+    r, y, s = _sequences(d, n, seed)
+    rng = np.random.default_rng(seed + 100)
+    lim = np.array(d.command_max)
+    f = np.repeat(rng.uniform(-1.2, 1.2, (n // 25 + 1, d.n_commands)), 25, axis=0)[:n] * lim
+    return r, y, s, f
+
+
+def test_feedforward_option_interface(designs):
+    d = designs["exo_lqr_extended"]
+    plain = fc.velocity_controller_model(d)
+    ff = fc.velocity_controller_model(d, feedforward=True)
+    base = d.reference_names + d.measurement_names
+    assert [v.name for v in plain.inputs] == base
+    assert [v.name for v in ff.inputs] == base + ["feedforward_tau_mcp", "feedforward_tau_pip", "feedforward_tau_dip"]
+    assert d.feedforward_names == ["feedforward_tau_mcp", "feedforward_tau_pip", "feedforward_tau_dip"]
+    assert ff.variable("feedforward_tau_pip").unit == ff.variable("command_tau_pip").unit
+    assert [v.name for v in ff.outputs] == [v.name for v in plain.outputs]
+    assert "feedforward_<u>" in ff.documentation and "feedforward" not in plain.documentation.lower()
+    siso = fc.velocity_controller_model(designs["prosthetic_lqr_scheduled"], feedforward=True)
+    assert [v.name for v in siso.inputs] == ["reference", "measurement", "schedule", "feedforward"]
+    # the plain call is exactly the model it was before the option existed
+    assert fc.velocity_controller_model(d, feedforward=False).functions()["out"].str() == \
+        plain.functions()["out"].str()
+
+
+def test_zero_feedforward_is_the_plain_controller(designs):
+    for key in ("exo_lqr_extended", "prosthetic_lqr_scheduled"):
+        d = designs[key]
+        r, y, s = _sequences(d, 300)
+        zero = np.zeros((300, d.n_commands))
+        assert np.array_equal(d.run(r, y, s, feedforward=zero), d.run(r, y, s))
+
+
+def test_feedforward_saturates_the_total_predictor_sees_the_applied_command(designs):
+    """c = clip(v + f); the predictor is driven by c; the integrators integrate the error alone
+    unless the saturation removed part of the total (then back-calculation by c - v - f)."""
+    d = designs["exo_lqr_extended"]
+    pt = d.points[0]
+    rng = np.random.default_rng(5)
+    for f_scale in (0.05, 2.0):             # unsaturated, saturated
+        rt = d.runtime()
+        rt.xc = rng.normal(size=6) * np.r_[np.full(3, 2.0), np.full(3, 0.01)]
+        x0 = rt.xc.copy()
+        r, y = rng.normal(size=3) * 5, rng.normal(size=3) * 5
+        f = rng.normal(size=3) * f_scale
+        v = pt.Cc @ x0
+        c = rt.step(r, y, None, f)
+        assert np.array_equal(c, np.clip(v + f, -0.5, 0.5))
+        xhat, xi = x0[:3], x0[3:]
+        assert np.allclose(rt.xc[:3], pt.Ad @ xhat + pt.Bd @ c + pt.L @ (y - xhat), rtol=0, atol=1e-12)
+        xi_next = xi + d.Ts * (r - y) - np.linalg.pinv(pt.K[:, 3:]) @ (c - v - f)
+        assert np.allclose(rt.xc[3:], xi_next, rtol=0, atol=1e-14)
+        if f_scale < 1:
+            assert np.all(np.abs(v + f) < 0.5)
+            assert np.allclose(rt.xc[3:], xi + d.Ts * (r - y), rtol=0, atol=1e-15)
+
+
+def test_reference_state_with_exact_feedforward_tracks_the_linear_plant(designs):
+    d = designs["exo_lqr_extended"]
+    pt = d.points[0]
+    n = 600
+    t = np.arange(n + 1) * d.Ts
+    r = np.column_stack([-10 * np.sin(16.4 * t), -12 * np.sin(16.4 * t), -8 * np.sin(16.4 * t)])
+    ff = np.array([np.linalg.solve(pt.Bd, r[k + 1] - pt.Ad @ r[k]) for k in range(n)])
+
+    def track(rs):
+        rt = d.runtime(rs)
+        y = np.zeros(3)
+        err = 0.0
+        for k in range(n):
+            err = max(err, float(np.max(np.abs(y - r[k]))))
+            y = pt.Ad @ y + pt.Bd @ rt.step(r[k], y, None, ff[k])
+        return err
+
+    assert track(True) < 1e-10          # exact: the state feedback acts on xhat - r
+    assert track(False) > 1.0           # the LQR's -Kx xhat damps the reference motion
+    assert np.allclose(fc.reference_state_gain(d), pt.K[:, :3], atol=1e-9)
+    with pytest.raises(fc.DesignError, match="fixed designs only"):
+        fc.reference_state_gain(designs["prosthetic_lqr_scheduled"])
+
+
+# reference_state is for fixed designs only (a scheduled design raises DesignError, tested above)
+@pytest.mark.parametrize("key,refstate", [
+    ("prosthetic_lqr_fixed", False), ("prosthetic_lqr_fixed", True), ("prosthetic_lqr_scheduled", False),
+    ("exo_lqr_extended", False), ("exo_lqr_extended", True)])
+def test_controller_model_with_feedforward_gives_the_python_commands(designs, key, refstate):
+    d = designs[key]
+    n = 400
+    r, y, s, f = _ff_sequences(d, n)
+    expected = d.run(r, y, s, feedforward=f, reference_state=refstate).reshape(n, -1)
+    assert np.any(np.abs(expected) >= np.array(d.command_max) - 1e-12), "exercise the saturation"
+    m = fc.velocity_controller_model(d, feedforward=True, reference_state=refstate)
+    Ts = d.Ts
+
+    def k(t):
+        return int(round(t / Ts))
+
+    inputs = {}
+    for i, name in enumerate(d.reference_names):
+        inputs[name] = (lambda i: lambda t: r[k(t), i])(i)
+    for i, name in enumerate(d.measurement_names):
+        inputs[name] = (lambda i: lambda t: y[k(t), i])(i)
+    for i, name in enumerate(d.feedforward_names):
+        inputs[name] = (lambda i: lambda t: f[k(t), i])(i)
+    if d.scheduled:
+        inputs["schedule"] = lambda t: s[k(t)]
+    res = simulate(m, np.arange(n) * Ts, inputs)
+    got = np.column_stack([res[c] for c in d.command_names])
+    assert np.max(np.abs(got - expected)) <= 1e-12 * max(1.0, np.max(np.abs(expected)))
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("key", ["prosthetic_lqr_scheduled", "exo_lqr_extended"])
+def test_controller_fmu_with_feedforward_gives_the_python_commands(designs, key, version, tmp_path):
+    from fmpy import read_model_description
+    from fingersim.export.fmu.builder import build_fmu
+    from fmi_driver import Driver
+
+    d = designs[key]
+    path = tmp_path / f"fmi{version}" / "VelocityController.fmu"
+    build_fmu(fc.velocity_controller_model(d, feedforward=True), version, path)
+    md = read_model_description(str(path))
+    deps = {o.variable.name: sorted(x.name for x in (o.dependencies or [])) for o in md.outputs}
+    assert deps == {c: sorted([ff] + (["schedule"] if d.scheduled else []))
+                    for c, ff in zip(d.command_names, d.feedforward_names)}
+    n = 300
+    r, y, s, f = _ff_sequences(d, n, seed=1)
+    expected = d.run(r, y, s, feedforward=f).reshape(n, -1)
+    drv = Driver(path, "CS")
+    try:
+        drv.init(0.0)
+        got = []
+        for k in range(n):
+            vals = dict(zip(d.reference_names + d.measurement_names + d.feedforward_names,
+                            np.r_[r[k], y[k], f[k]]))
+            if d.scheduled:
+                vals["schedule"] = s[k]
+            drv.set(**vals)
+            got.append(drv.get(*d.command_names))
+            drv.step(k * d.Ts, d.Ts)
+    finally:
+        drv.free()
+    assert np.max(np.abs(np.array(got) - expected)) <= 1e-12 * max(1.0, np.max(np.abs(expected)))

@@ -76,6 +76,42 @@ simulates the linear closed loop with :func:`control.forced_response`, runs
 the saturated controller on sequences (:meth:`VelocityDesign.run`) and
 becomes a model definition (:func:`velocity_controller_model`, exported as the
 VelocityController FMU) that computes the very same commands.
+
+Feedforward
+-----------
+``velocity_controller_model(design, feedforward=True)`` (and the
+``feedforward`` argument of :meth:`VelocityDesign.run` /
+:meth:`ControllerRuntime.step`) adds one input ``feedforward_<u>``
+(``feedforward`` if SISO) per command, e.g. the joint torques of an
+inverse-dynamics model along the reference motion. It is added to the
+feedback command BEFORE the saturation, and the anti-windup sees the
+saturated total: with ``v = Cc xc + Dc w`` and the feedforward f,
+
+    c = clip(v + f),
+    xc(k+1) = Ac xc(k) + Bc w(k) + Baw (c(k) - v(k) - f(k)) + Bff f(k),
+    Bff = (Bd ; 0),
+
+so the predictor is driven by the applied total command c (as without
+feedforward: ``Ad xhat + Bd c + L (y - Cd xhat)``) and the integrators are
+back-calculated only by the part of the total that the saturation removed
+(without saturation they integrate the rate error alone, whatever f is).
+With f = 0 this is the controller without feedforward. The command then
+has direct feedthrough from ``feedforward_<u>`` (still none from the
+references and measurements), which the modelDescription declares.
+
+The state feedback ``-Kx xhat`` acts on the whole predicted state: along a
+moving reference it opposes the motion itself (for the exoskeleton's LQR
+design ``Kx`` adds about 0.03 N m s/rad of damping at the MCP, more than
+the joint's own 0.0225), so an inverse-dynamics feedforward alone leaves
+that torque to the integrators. With ``reference_state=True`` the state
+feedback acts on the deviation from the state that belongs to the
+reference, ``-Kx (xhat - Nx r)``: the command gains the term ``Kx Nx r``
+(:func:`reference_state_gain`; ``Nx`` from the steady state
+``(Ad - I) Nx + Bd Nu = 0``, ``Cd Nx = I``, i.e. ``Nx = I`` for a plant
+whose states are the measured rates), treated like f (``e = Kx Nx r + f``
+in place of f above: ``c = clip(v + e)``, predictor driven by c,
+integrators back-calculated by ``c - v - e``), and the command then also
+depends directly on the references. Fixed designs only.
 """
 
 from __future__ import annotations
@@ -102,7 +138,7 @@ __all__ = [
     "prosthetic_lqr_weights", "exoskeleton_lqr_weights", "prosthetic_design", "exoskeleton_plant",
     "exoskeleton_design", "PROSTHETIC_TS", "PROSTHETIC_VOLTAGE_LIMIT", "EXOSKELETON_TS",
     "EXOSKELETON_TORQUE_LIMIT", "FORMAT", "FORMAT_VERSION", "ControllerRuntime", "PROSTHETIC_OBSERVER",
-    "EXOSKELETON_OBSERVER", "EXOSKELETON_POSES",
+    "EXOSKELETON_OBSERVER", "EXOSKELETON_POSES", "reference_state_gain",
 ]
 
 #: file format name and version of a saved design
@@ -689,6 +725,11 @@ class VelocityDesign:
         return self._signal("command", self.plant_inputs)
 
     @property
+    def feedforward_names(self):
+        """Feedforward input names of the model with ``feedforward=True`` (``feedforward`` if SISO)."""
+        return self._signal("feedforward", self.plant_inputs)
+
+    @property
     def state_names(self):
         """Controller state names: ``xhat_<plant state>`` then ``xi_<measurement>``."""
         return [f"xhat_{s}" for s in self.plant_states] + [f"xi_{y}" for y in self.plant_outputs]
@@ -776,11 +817,11 @@ class VelocityDesign:
                                        X0=X0)
 
     # --------------------------------------------- nonlinear controller
-    def runtime(self):
+    def runtime(self, reference_state=False):
         """A :class:`ControllerRuntime` (the saturated controller, sample by sample)."""
-        return ControllerRuntime(self)
+        return ControllerRuntime(self, reference_state)
 
-    def run(self, reference, measurement, schedule=None):
+    def run(self, reference, measurement, schedule=None, feedforward=None, reference_state=False):
         """Commands of the saturated controller for sequences of inputs (from rest).
 
         Parameters
@@ -789,17 +830,29 @@ class VelocityDesign:
             Shape (N,) for SISO or (N, n_measurements).
         schedule : array_like, optional
             Shape (N,); required for a scheduled design.
+        feedforward : array_like, optional
+            Shape (N,) for one command or (N, n_commands): added to the
+            feedback command before the saturation (see the module's
+            *Feedforward*); what the model with ``feedforward=True`` computes.
+        reference_state : bool
+            State feedback on ``xhat - Nx r`` (the model's ``reference_state``).
 
         Returns
         -------
         ndarray
             Commands, shape (N,) for one command or (N, n_commands).
         """
-        rt = self.runtime()
+        rt = self.runtime(reference_state)
         r = np.asarray(reference, dtype=float).reshape(len(reference), -1)
         y = np.asarray(measurement, dtype=float).reshape(len(measurement), -1)
         s = [None] * len(r) if schedule is None else list(np.asarray(schedule, dtype=float))
-        out = np.array([rt.step(rk, yk, sk) for rk, yk, sk in zip(r, y, s)])
+        if feedforward is None:
+            out = np.array([rt.step(rk, yk, sk) for rk, yk, sk in zip(r, y, s)])
+        else:
+            f = np.asarray(feedforward, dtype=float).reshape(len(feedforward), -1)
+            if len(f) != len(r):
+                raise DesignError(f"feedforward has {len(f)} samples, the references {len(r)}")
+            out = np.array([rt.step(rk, yk, sk, fk) for rk, yk, sk, fk in zip(r, y, s, f)])
         return out[:, 0] if self.n_commands == 1 else out
 
     # ----------------------------------------------------- save/load
@@ -927,24 +980,64 @@ class ControllerRuntime:
 
     At sample k with inputs ``w = (r, y)``: ``v = Cc xc + Dc w``,
     ``c = clip(v, command_min, command_max)``, then
-    ``xc = Ac xc + Bc w + Baw (c - v)``; :meth:`step` returns c.
+    ``xc = Ac xc + Bc w + Baw (c - v)``; :meth:`step` returns c. With a
+    feedforward f (see the module's *Feedforward*): ``c = clip(v + f)``,
+    ``xc = Ac xc + Bc w + Baw (c - v - f) + Bff f``.
     """
 
-    def __init__(self, design):
+    def __init__(self, design, reference_state=False):
         self.design = design
         self.xc = np.zeros(len(design.state_names))
+        self.R = reference_state_gain(design) if reference_state else None
         lo, hi = design.command_min, design.command_max
         self.lo = None if lo is None else np.asarray(lo, dtype=float)
         self.hi = None if hi is None else np.asarray(hi, dtype=float)
 
-    def step(self, reference, measurement, schedule=None):
+    def step(self, reference, measurement, schedule=None, feedforward=None):
         Ac, Bc, Cc, Dc, Baw = self.design.matrices(schedule)
         w = np.concatenate([np.atleast_1d(np.asarray(reference, dtype=float)),
                             np.atleast_1d(np.asarray(measurement, dtype=float))])
         v = Cc @ self.xc + Dc @ w
-        c = v if self.lo is None else np.minimum(np.maximum(v, self.lo), self.hi)
-        self.xc = Ac @ self.xc + Bc @ w + Baw @ (c - v)
+        if feedforward is None and self.R is None:
+            c = v if self.lo is None else np.minimum(np.maximum(v, self.lo), self.hi)
+            self.xc = Ac @ self.xc + Bc @ w + Baw @ (c - v)
+            return c
+        extra = np.zeros_like(v)        # what is added to the linear controller's command
+        if self.R is not None:
+            extra = extra + self.R @ w[:self.design.n_measurements]
+        if feedforward is not None:
+            f = np.atleast_1d(np.asarray(feedforward, dtype=float))
+            if f.shape != v.shape:
+                raise DesignError(f"feedforward needs {v.shape[0]} values (one per command), not {f.shape[0]}")
+            extra = extra + f
+        tot = v + extra
+        c = tot if self.lo is None else np.minimum(np.maximum(tot, self.lo), self.hi)
+        self.xc = Ac @ self.xc + Bc @ w + Baw @ (c - tot) + _feedforward_matrix(Baw, self.design) @ extra
         return c
+
+
+def reference_state_gain(design):
+    """``Kx Nx``: the command per unit reference of ``-Kx (xhat - Nx r)`` (fixed designs).
+
+    ``Nx`` solves ``[[Ad - I, Bd], [Cd, 0]] [Nx; Nu] = [0; I]`` (least
+    squares if the system is not square): the plant state of a steady
+    reference. See the module's *Feedforward*.
+    """
+    if design.scheduled and len(design.points) > 1:
+        raise DesignError("reference_state is available for fixed designs only")
+    pt = design.points[0]
+    nx, nu, ny = pt.Ad.shape[0], pt.Bd.shape[1], pt.Cd.shape[0]
+    M = np.block([[pt.Ad - np.eye(nx), pt.Bd], [pt.Cd, np.zeros((ny, nu))]])
+    rhs = np.vstack([np.zeros((nx, ny)), np.eye(ny)])
+    N = np.linalg.lstsq(M, rhs, rcond=None)[0]
+    return pt.K[:, :nx] @ N[:nx]
+
+
+def _feedforward_matrix(Baw, design):
+    """``Bff = (Bd ; 0)``: the predictor rows of ``Baw``, the integrator rows zeroed."""
+    B = np.array(Baw, dtype=float, copy=True)
+    B[len(design.plant_states):, :] = 0.0
+    return B
 
 
 # ------------------------------------------------------------- synthesis
@@ -1326,7 +1419,7 @@ def _stable_poles(design, pt):
 
 
 # ======================================================= controller model
-def velocity_controller_model(design, name="VelocityController"):
+def velocity_controller_model(design, name="VelocityController", feedforward=False, reference_state=False):
     """The design as a model definition (for the FMU and Modelica exporters).
 
     Interface
@@ -1351,6 +1444,27 @@ def velocity_controller_model(design, name="VelocityController"):
     ``c = clip(Cc xc + Dc w)`` with the held state, then
     ``xc <- Ac xc + Bc w + Baw (c - v)``: exactly :meth:`VelocityDesign.run`.
 
+    Parameters
+    ----------
+    design : VelocityDesign
+    name : str
+        Model (and FMU) name.
+    feedforward : bool
+        Add the inputs ``feedforward_<u>`` (``feedforward`` if SISO; after
+        all the other inputs, start 0, in the command's unit), one per
+        command, added to the command before the saturation; the
+        anti-windup sees the saturated total (the module's *Feedforward*:
+        ``c = clip(v + f)``, ``xc <- Ac xc + Bc w + Baw (c - v - f) + Bff f``,
+        exactly :meth:`VelocityDesign.run` with ``feedforward``). The
+        command then depends directly on these inputs (and on nothing else
+        but the held state). Without it (the default) the model is exactly
+        the one without this option.
+    reference_state : bool
+        State feedback on the deviation from the reference's state,
+        ``-Kx (xhat - Nx r)`` (fixed designs; the command then depends
+        directly on the references too); see the module's *Feedforward*
+        and :func:`reference_state_gain`.
+
     Returns
     -------
     Model
@@ -1361,6 +1475,8 @@ def velocity_controller_model(design, name="VelocityController"):
            f"{'LQR' if d.method == 'lqr' else 'pole placement'} with integral action{sched}, "
            f"sample period {d.Ts:g} s.\n\n" + __doc__.split("Velocity controllers\n--------------------\n")[1]
            .split("A :class:`VelocityDesign` saves")[0])
+    if feedforward or reference_state:
+        doc += "\n" + __doc__.split("Feedforward\n-----------\n")[1]
     m = Model(name, f"Discrete linear state-space velocity controller for {d.plant}{sched}, Ts = {d.Ts:g} s",
               start_time=0.0, stop_time=max(1.0, 100 * d.Ts), step_size=d.Ts, documentation=doc)
     m.sample_period = d.Ts
@@ -1383,21 +1499,37 @@ def velocity_controller_model(design, name="VelocityController"):
                         f"scheduling variable {d.schedule.name}"
                         + (f" ({d.schedule.description})" if d.schedule.description else "")
                         + f", clamped to [{d.values[0]:g}, {d.values[-1]:g}]")
+    f = None
+    if feedforward:
+        f = ca.vertcat(*[m.add_input(n, 0.0, un, f"feedforward of {u}, added to {cn} before the saturation")
+                         for n, un, u, cn in zip(d.feedforward_names, units_u, d.plant_inputs, d.command_names)])
     xc = [m.add_discrete_state(n, 0.0, _controller_state_unit(d, n), _controller_state_description(n))
           for n in d.state_names]
     xc = ca.vertcat(*xc)
     w = ca.vertcat(*r, *y)
     Ac, Bc, Cc, Dc, Baw = _scheduled_expr(d, s)
     v = ca.mtimes(Cc, xc) + ca.mtimes(Dc, w)
+    extra = None                    # what is added to the linear controller's command
+    if reference_state:
+        extra = ca.mtimes(_dm(reference_state_gain(d)), ca.vertcat(*r))
+    if f is not None:
+        extra = f if extra is None else extra + f
+    tot = v if extra is None else v + extra
     if lo is not None:
-        c = ca.vertcat(*[ca.fmin(ca.fmax(v[i], lo[i]), hi[i]) for i in range(v.shape[0])])
+        c = ca.vertcat(*[ca.fmin(ca.fmax(tot[i], lo[i]), hi[i]) for i in range(tot.shape[0])])
     else:
-        c = v
-    nxt = ca.mtimes(Ac, xc) + ca.mtimes(Bc, w) + ca.mtimes(Baw, c - v)
+        c = tot
+    if extra is None:
+        nxt = ca.mtimes(Ac, xc) + ca.mtimes(Bc, w) + ca.mtimes(Baw, c - v)
+    else:
+        nh = len(d.plant_states)
+        Bff = ca.vertcat(Baw[:nh, :], ca.DM.zeros(Baw.shape[0] - nh, Baw.shape[1]))
+        nxt = ca.mtimes(Ac, xc) + ca.mtimes(Bc, w) + ca.mtimes(Baw, c - tot) + ca.mtimes(Bff, extra)
     for i, n in enumerate(d.state_names):
         m.set_update(n, nxt[i])
     for i, n in enumerate(d.command_names):
         m.add_output(n, c[i], units_u[i], f"command to the plant input {d.plant_inputs[i]}"
+                     + (" plus its feedforward" if f is not None else "")
                      + (" (saturated)" if lo is not None else ""))
     return m.validate()
 

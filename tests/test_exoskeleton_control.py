@@ -1,0 +1,224 @@
+"""Study exoskeleton_velocity_control: stable designs, claimed tracking, SSP = master, FMU = Python.
+
+The study runs one cycle of the fast no-load profile into a temporary folder
+(the claims it makes are checked from its metrics and recomputed from its
+CSVs); the controller FMU with feedforward is driven independently of the
+co-simulation and compared with the Python controller.
+"""
+
+import csv
+import importlib.util
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fingersim import control as fc
+from fingersim import noload
+
+ROOT = Path(__file__).resolve().parents[1]
+JOINTS = ("mcp", "pip", "dip")
+CASES = ("feedback", "feedforward", "feedback_refstate", "feedforward_refstate")
+HASSER_N_MM = {"mcp": 4630.0, "pip": 2280.0, "dip": 775.0}
+FIGURES = ("fig_joint_rates.png", "fig_errors.png", "fig_torques.png", "fig_design.png", "fig_poles.png",
+           "fig_ssp_vs_master.png")
+
+
+def _load_study():
+    spec = importlib.util.spec_from_file_location("study_exoskeleton_velocity_control",
+                                                  ROOT / "studies" / "exoskeleton_velocity_control.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def study(fmu_dir, tmp_path_factory):
+    mod = _load_study()
+    out = tmp_path_factory.mktemp("exoskeleton_velocity_control")
+    returned = mod.main(out, fmu_dir=fmu_dir, cycles=1)
+    metrics = json.loads((out / "metrics.json").read_text())
+    return mod, out, metrics, returned
+
+
+def _csv(path):
+    with open(path) as fh:
+        rows = list(csv.reader(fh))
+    names = rows[0]
+    data = np.array(rows[1:], dtype=float)
+    return {n: data[:, i] for i, n in enumerate(names)}
+
+
+# ------------------------------------------------------------------ designs
+@pytest.mark.parametrize("method", ["lqr", "place"])
+@pytest.mark.parametrize("pose", ["extended", "flexed"])
+def test_designed_loops_are_stable(method, pose):
+    d = fc.exoskeleton_design(method, pose)
+    sys = fc.closed_loop(d)
+    assert sys.isdtime(strict=True) and sys.dt == fc.EXOSKELETON_TS == 1e-3
+    assert np.max(np.abs(sys.poles())) < 1.0
+    assert np.max(np.abs(d.points[0].poles)) < 1.0
+
+
+def test_study_design_stable_on_its_plant_and_along_the_motion(study):
+    _, _, m, _ = study
+    assert 0 < m["closed_loop_poles_max_abs"] < 1.0
+    assert m["closed_loop_poles_max_abs_along_motion"] < 1.0
+    assert len(m["design"]["along_motion"]) == 7
+    assert m["controller_sample_period_s"] == 1e-3
+    # the recorded poles are the design's, recomputed on the linear model
+    d = fc.exoskeleton_design("lqr", "extended")
+    assert np.max(np.abs(fc.closed_loop(d).poles())) == pytest.approx(m["closed_loop_poles_max_abs"], rel=1e-12)
+
+
+# ------------------------------------------------------------------ outputs
+def test_outputs_written(study):
+    _, out, m, returned = study
+    files = FIGURES + ("report.md", "metrics.json", "summary.csv", "design_poles.csv", "design_lqr_extended.json")
+    files += tuple(f"timeseries_{c}.csv" for c in CASES) + tuple(f"ssp_vs_master_{c}.csv" for c in CASES)
+    for f in files:
+        assert (out / f).is_file() and (out / f).stat().st_size > 0, f
+    for key in ("closed_loop_poles_max_abs", "rms_tracking_error", "peak_command"):
+        assert key in m
+    assert set(m["rms_tracking_error"]) == set(CASES) and set(m["peak_command"]) == set(CASES)
+    assert returned["rms_tracking_error"] == m["rms_tracking_error"]
+    assert m["runtime_s"] < 60
+    assert m["test"]["cycles_run"] == 1 and m["test"]["reading"] == "B"
+    report = (out / "report.md").read_text()
+    assert "Hasser" in report and "SSP" in report and "| NO |" not in report
+
+
+def test_profile_is_table9_reading_B(study):
+    _, out, m, _ = study
+    om = m["test"]["omega_max_rad_s"]
+    for j, v in {"mcp": 12.164, "pip": 15.026, "dip": 10.018}.items():
+        assert om[j] == pytest.approx(v, abs=5e-4)
+    assert m["test"]["period_s"] == pytest.approx(10 / 26.1, rel=1e-14)
+    ts = _csv(out / "timeseries_feedback.csv")
+    T = 10 / 26.1
+    D = {"mcp": 85.0, "pip": 105.0, "dip": 70.0}
+    for j in JOINTS:
+        law = -(math.radians(D[j]) / 2) * (2 * math.pi / T) * np.sin(2 * math.pi * ts["time_s"] / T)
+        assert np.max(np.abs(ts[f"reference_omega_{j}_rad_s"] - law)) < 1e-9
+
+
+# ------------------------------------------------------------------ tracking claims
+def test_claims_hold_in_the_metrics(study):
+    _, _, m, _ = study
+    assert m["claims"] and m["claims_hold"]
+    bad = [c for c in m["claims"] if not c["holds"]]
+    assert not bad, bad
+
+
+def test_claims_recomputed_from_the_csvs(study):
+    _, out, m, _ = study
+    om = m["test"]["omega_max_rad_s"]
+    lim = m["claim_limits"]["per_case_pct"]
+    rms = {}
+    for case in CASES:
+        ts = _csv(out / f"timeseries_{case}.csv")
+        for j in JOINTS:
+            e = ts[f"omega_{j}_rad_s"] - ts[f"reference_omega_{j}_rad_s"]
+            assert np.allclose(e, ts[f"error_omega_{j}_rad_s"], atol=1e-12)
+            r, pk = float(np.sqrt(np.mean(e ** 2))), float(np.max(np.abs(e)))
+            rms[case, j] = r
+            assert r == pytest.approx(m["rms_tracking_error"][case][j], rel=1e-9, abs=1e-12)
+            assert pk == pytest.approx(m["peak_tracking_error"][case][j], rel=1e-9, abs=1e-12)
+            assert 100 * r / om[j] <= lim[case]["rms"]
+            assert 100 * pk / om[j] <= lim[case]["peak"]
+            tau = float(np.max(np.abs(ts[f"command_tau_{j}_N_m"])))
+            assert tau == pytest.approx(m["peak_command"][case][j], rel=1e-9)
+            assert 1e3 * tau < HASSER_N_MM[j]
+            assert tau <= fc.EXOSKELETON_TORQUE_LIMIT + 1e-12
+    for j in JOINTS:
+        assert 1 - rms["feedforward_refstate", j] / rms["feedback", j] >= m["claim_limits"]["reduction"]
+        # the inverse-dynamics feedforward never makes the tracking worse
+        assert rms["feedforward", j] < rms["feedback", j]
+        assert rms["feedforward_refstate", j] < rms["feedback_refstate", j]
+
+
+def test_feedforward_column_is_the_inverse_dynamics_along_the_law(study):
+    _, out, _, _ = study
+    ts = _csv(out / "timeseries_feedforward.csv")
+    res = noload.inverse_dynamics_along_law(noload.CYCLES_MEN, "B", samples=4000)
+    # the law sampled at the co-simulation's times, inverse dynamics by CasADi
+    from fingersim.models.finger_dynamics import build_inverse_dynamics
+    m = build_inverse_dynamics()
+    fun = m.functions()["out"]
+    names = [v.name for v in m.outputs]
+    th, om, dom = noload.motion_law(ts["time_s"][::50], noload.CYCLES_MEN, "B")
+    p = m.defaults()["p"]
+    for k, t in enumerate(ts["time_s"][::50]):
+        u = np.concatenate([th[:, k], om[:, k], dom[:, k]])
+        y = np.array(fun(t, np.zeros(0), u, p, np.zeros(0), np.zeros(0))).ravel()
+        for j in JOINTS:
+            assert ts[f"feedforward_tau_{j}_N_m"][50 * k] == pytest.approx(y[names.index(f"tau_{j}")], abs=1e-10)
+    assert max(np.max(np.abs(res["tau_" + j])) for j in JOINTS) < fc.EXOSKELETON_TORQUE_LIMIT
+
+
+# ------------------------------------------------------------------ SSP
+def test_ssp_equals_the_master_within_the_stated_bound(study):
+    _, out, m, _ = study
+    assert m["ssp_within_bound"]
+    fb = m["ssp"]["feedback"]
+    assert fb["exact"] and fb["max_abs_diff_all_connectors"] <= 1e-12
+    for case in CASES:
+        v = m["ssp"][case]
+        data = _csv(out / f"ssp_vs_master_{case}.csv")
+        assert len(data["time_s"]) == v["rows_master"] - 1
+        for j in JOINTS:
+            d = float(np.max(np.abs(data[f"omega_{j}_ssp"] - data[f"omega_{j}_master"])))
+            assert d == pytest.approx(v["max_abs_diff_omega_rad_s"][j], abs=1e-15)
+            assert d <= v["bound_omega_rad_s"][j]
+            if case != "feedback":
+                # the explanation: the linear response to fmpy's perturbations is the observed difference
+                obs = data[f"omega_{j}_ssp"] - data[f"omega_{j}_master"]
+                assert np.max(np.abs(obs - data[f"d_omega_{j}_linear_prediction"])) <= 0.1 * np.max(np.abs(obs))
+
+
+def test_ssp_feedback_case_is_identical_row_by_row(study):
+    _, out, _, _ = study
+    data = _csv(out / "ssp_vs_master_feedback.csv")
+    for j in JOINTS:
+        assert np.array_equal(data[f"omega_{j}_ssp"], data[f"omega_{j}_master"])
+        assert np.array_equal(data[f"command_tau_{j}_ssp"], data[f"command_tau_{j}_master"])
+
+
+# ------------------------------------------------------------------ FMU = Python
+def test_python_and_fmu_commands_identical_in_the_runs(study):
+    _, _, m, _ = study
+    assert m["python_vs_fmu_identical"]
+    for case in CASES:
+        assert m["cases"][case]["python_vs_fmu_commands_max_abs"] <= 1e-12
+
+
+@pytest.mark.parametrize("refstate", [False, True])
+def test_controller_fmu_with_feedforward_gives_the_python_commands(study, refstate, tmp_path):
+    """The study's controller FMU on its own, driven with saturating random inputs."""
+    from fmi_driver import Driver
+
+    _, out, _, _ = study
+    d = fc.exoskeleton_design("lqr", "extended")
+    case = "feedforward_refstate" if refstate else "feedforward"
+    path = out / "fmu" / "fmi2" / f"ExoskeletonVelocityController_{case}.fmu"
+    n = 400
+    rng = np.random.default_rng(3)
+    r = np.repeat(rng.uniform(-1, 1, (n // 40 + 1, 3)), 40, axis=0)[:n] * 20.0
+    y = 0.5 * r + 0.05 * rng.normal(size=(n, 3))
+    f = np.repeat(rng.uniform(-0.6, 0.6, (n // 25 + 1, 3)), 25, axis=0)[:n]
+    expected = d.run(r, y, feedforward=f, reference_state=refstate)
+    assert np.any(np.abs(expected) >= 0.5 - 1e-12), "exercise the saturation"
+    drv = Driver(path, "CS")
+    try:
+        drv.init(0.0)
+        got = []
+        for k in range(n):
+            drv.set(**dict(zip(d.reference_names + d.measurement_names + d.feedforward_names,
+                               np.r_[r[k], y[k], f[k]])))
+            got.append(drv.get(*d.command_names))
+            drv.step(k * d.Ts, d.Ts)
+    finally:
+        drv.free()
+    assert np.max(np.abs(np.array(got) - expected)) <= 1e-12 * max(1.0, np.max(np.abs(expected)))
