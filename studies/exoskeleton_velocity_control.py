@@ -49,6 +49,7 @@ from fingersim.export.fmu.builder import build_fmu
 from fingersim.fmurun import fmu_path
 from fingersim.models.finger_dynamics import JOINTS, build_dynamics, build_inverse_dynamics
 from fingersim.models.sources import noload_motion_law
+from fingersim.results import write_csv as _write_csv
 
 #: the test: men, reading B (Table 9 speeds)
 CYCLES = noload.CYCLES_MEN
@@ -92,15 +93,6 @@ CLAIM_REDUCTION = 0.9
 
 
 # --------------------------------------------------------------------------- helpers
-def _write_csv(path, columns):
-    names = list(columns)
-    data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
-    with open(path, "w") as fh:
-        fh.write(",".join(names) + "\n")
-        for row in data:
-            fh.write(",".join(f"{v:.17g}" for v in row) + "\n")
-
-
 def _write_rows(path, rows):
     keys = list(rows[0])
     with open(path, "w") as fh:

@@ -28,6 +28,7 @@ from fingersim import noload
 from fingersim.data import read_table
 from fingersim.fmurun import INTERFACES, fmu_path, run_fmu
 from fingersim.models.finger_dynamics import JOINTS
+from fingersim.results import write_csv as _write_csv
 
 #: samples per cycle of the inverse dynamics (uniform, end point excluded)
 SAMPLES = 4000
@@ -74,15 +75,6 @@ def _row(quantity, joint, paper, ours, unit, basis, note=""):
     return {"quantity": quantity, "joint": joint, "paper": float(paper), "ours": float(ours),
             "unit": unit, "abs_distance": float(ours - paper), "rel_distance_pct": _pct(ours, paper),
             "basis": basis, "note": note}
-
-
-def _write_csv(path, columns):
-    names = list(columns)
-    data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
-    with open(path, "w") as fh:
-        fh.write(",".join(names) + "\n")
-        for row in data:
-            fh.write(",".join(f"{v:.12g}" for v in row) + "\n")
 
 
 def _write_rows(path, rows, keys):

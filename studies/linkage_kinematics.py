@@ -17,6 +17,7 @@ from fingersim.anthropometry import linkage_scale
 from fingersim.fmurun import INTERFACES, fmu_path, run_fmu
 from fingersim.models import linkage
 from fingersim.simulate import SimulationError, simulate
+from fingersim.results import write_csv as _write_csv
 
 STEP = 1e-3
 POINTS = ("X1", "Y1", "X2", "Y2", "X3", "Y3")
@@ -37,13 +38,6 @@ def _at(res, times):
 def _table_values(res, times, number):
     idx = _at(res, times)
     return {c: np.asarray(res[c])[idx] * 1e3 for c in TABLE_COLS[number]}
-
-
-def _write_csv(path, res, names):
-    with open(path, "w") as fh:
-        fh.write(",".join(names) + "\n")
-        for row in res:
-            fh.write(",".join(f"{row[n]:.12g}" for n in names) + "\n")
 
 
 def _figures(out, res, tables, scaled):

@@ -44,6 +44,7 @@ from fingersim.cosim import System
 from fingersim.export.fmu.builder import build_fmu
 from fingersim.fmurun import fmu_path
 from fingersim.models import dcmotor, linkage
+from fingersim.results import write_csv as _write_csv
 
 # ------------------------------------------------------------------ the numbers
 #: controller sample period, s (the designs' Ts)
@@ -450,12 +451,6 @@ def linear_analysis(designs, fingers):
 
 
 # ------------------------------------------------------------------ output helpers
-def _write_csv(path, cols, fmt="%.17g"):
-    names = list(cols)
-    data = np.column_stack([np.asarray(cols[n], dtype=float) for n in names])
-    np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt=fmt)
-
-
 def _case_key(design, size):
     return f"{design}_{size}"
 

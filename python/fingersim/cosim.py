@@ -1176,9 +1176,8 @@ def write_csv(result, path, fmt="%.17g"):
     fmt : str
         Number format (default: round-trip exact).
     """
-    names = result.dtype.names
-    if not names:
+    from .results import write_csv as _write
+    if not result.dtype.names:
         raise CosimError("write_csv expects a structured array with named fields")
-    data = np.column_stack([np.asarray(result[n], dtype=float) for n in names])
-    np.savetxt(os.fspath(path), data, delimiter=",", header=",".join(names), comments="", fmt=fmt)
+    _write(path, result, fmt=fmt)
     return path

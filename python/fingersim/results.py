@@ -1,0 +1,31 @@
+"""Writing study and simulation results."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+__all__ = ["write_csv"]
+
+
+def write_csv(path, columns, names=None, fmt="%.17g"):
+    """Write columns of numbers as CSV with a header line.
+
+    Parameters
+    ----------
+    path : str or path-like
+    columns : mapping or numpy structured array
+        Column name -> 1-D array (all of one length), or a structured array.
+    names : sequence of str, optional
+        The columns to write, in order (default: all).
+    fmt : str
+        Number format (default: exact round trip of doubles).
+    """
+    if names is None:
+        names = list(columns.dtype.names) if hasattr(columns, "dtype") and columns.dtype.names \
+            else list(columns)
+    if not names:
+        raise ValueError("write_csv: no columns to write")
+    data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
+    np.savetxt(os.fspath(path), data, delimiter=",", header=",".join(names), comments="", fmt=fmt)
