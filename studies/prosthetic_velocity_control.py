@@ -663,6 +663,9 @@ def main(out_dir, fmu_dir="fmu"):
         "closed_loop_poles": poles,
         "stability_margins": margins,
         "rms_tracking_error_mm_s": {k: m["rms_tracking_error_mm_s"] for k, m in metrics_cases.items()},
+        # the same in SI (m/s), under the key every control study carries
+        "rms_tracking_error": {k: {ph: v * 1e-3 for ph, v in m["rms_tracking_error_mm_s"].items()}
+                               for k, m in metrics_cases.items()},
         "peak_command_V": {k: m["peak_command_V"] for k, m in metrics_cases.items()},
         "peak_command": {k: m["peak_command_V"] for k, m in metrics_cases.items()},
         "cases": metrics_cases,

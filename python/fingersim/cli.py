@@ -11,7 +11,7 @@ from pathlib import Path
 __all__ = ["main", "UserError", "STUDIES", "repo_root"]
 
 STUDIES = ("linkage_kinematics", "finger_dynamics", "hand_kinematics", "prosthetic_velocity_control",
-           "exoskeleton_velocity_control", "fmu_benchmark")
+           "exoskeleton_velocity_control", "population_sweep", "fmu_benchmark")
 
 
 class UserError(Exception):

@@ -1,0 +1,730 @@
+"""Study population_sweep: the prosthetic linkage and the no-load finger test over a population of hands.
+
+1. The UnderactuatedFinger FMU (FMI 3 Co-Simulation, the paper's crank run:
+   alpha 1.658 -> 0.6988 rad in 2.4 s at constant omega) scaled to the
+   DIN 33402-2 middle finger of men and women at the 5/25/50/75/95th
+   percentiles (:func:`fingersim.anthropometry.linkage_scale`), checked
+   against the exact geometric scaling law (at constant omega every
+   position, velocity and acceleration scales with the size).
+2. The no-load test of Chen Chen et al. (2013) with the
+   FingerInverseDynamics FMU (FMI 3 Co-Simulation, the motion law of
+   :mod:`fingersim.noload` as the input signal) for every sex x percentile
+   (:func:`fingersim.anthropometry.finger_parameters`, index finger) x
+   subject of that sex in Table 9 (each subject's own cycle count N), plus
+   the Table 9 mean N per size and the Table 11 reference hand.
+3. FMU against CasADi (:func:`fingersim.noload.inverse_dynamics_along_law`)
+   for a few hands.
+
+The cases are independent and run as ``dask.delayed`` tasks; the study runs
+them serially, with dask's threaded and with its multiprocessing scheduler,
+checks the three results are identical and reports the speed-up. Writes
+``report.md``, ``metrics.json``, CSVs and PNG figures to the output folder.
+Run with ``fingersim study population_sweep``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fingersim import anthropometry, noload
+from fingersim.data import read_table
+from fingersim.fmurun import fmu_path, run_fmu
+from fingersim.models import linkage
+from fingersim.models.finger_dynamics import JOINTS
+
+PERCENTILES = (5, 25, 50, 75, 95)
+SEXES = (("M", "men"), ("F", "women"))
+#: samples per cycle of the inverse dynamics (as in the finger_dynamics study and noload)
+SAMPLES = 4000
+#: communication step of the linkage run, s
+LINK_STEP = 1e-3
+#: FMI version and interface used for the sweep
+FMI_VERSION = 3
+INTERFACE = "CoSimulation"
+#: the no-load reading for the torques and powers (the paper's, see fingersim.noload) and for the speeds
+READING_DYN = "A"
+READING_SPEED = "B"
+LINK_OUTPUTS = ("alpha", "X1", "Y1", "X2", "Y2", "X3", "Y3", "Vx1", "Vy1", "Vx2", "Vy2", "Vx3", "Vy3",
+                "Ax1", "Ay1", "Ax2", "Ay2", "Ax3", "Ay3", "V3", "A3", "J3x", "J3y")
+LENGTH_OUTPUTS = LINK_OUTPUTS[1:]   # every output but the crank angle scales with the size
+PARTS = ("tau", "tau_k", "tau_c", "tau_d", "P")
+INV_OUTPUTS = [f"{p}_{j}" for p in PARTS for j in JOINTS]
+#: the per-case scalar results of the no-load test that the distribution tables summarise
+DIST_KEYS = ([f"peak_tau_{j}_N_mm" for j in JOINTS] + [f"peak_tau_{j}_pct_hasser" for j in JOINTS]
+             + [f"mean_P_{j}_W" for j in JOINTS] + ["mean_power_W"] + [f"max_P_{j}_W" for j in JOINTS]
+             + [f"omega_max_{j}_rad_s" for j in JOINTS])
+
+
+# ------------------------------------------------------------------------------ pickling
+def _make_picklable():
+    """Let dask's process workers unpickle this module's functions.
+
+    The CLI loads a study from its file under a name that is not importable
+    (``fingersim_study_population_sweep``); cloudpickle would pickle the task
+    functions by reference to that name and the spawned workers could not
+    import it. Registered by value, the functions travel with the tasks
+    (whatever the name; ``importlib.util.find_spec`` cannot tell, it answers
+    from ``sys.modules``).
+    """
+    import cloudpickle
+    mod = sys.modules.get(__name__)
+    if mod is not None and __name__ != "__main__":   # __main__ and unregistered modules go by value anyway
+        cloudpickle.register_pickle_by_value(mod)
+
+
+# ------------------------------------------------------------------------------- tasks
+def _linkage_case(fmu, key, sex, pct, scale, base_params):
+    """One hand of the linkage sweep: the FMU run with XA..L23 times ``scale``."""
+    sv = {k: v * scale for k, v in base_params.items()}
+    r = run_fmu(fmu, INTERFACE, linkage.DURATION, LINK_STEP, start_values=sv, output=list(LINK_OUTPUTS))
+    series = {"time": np.asarray(r["time"], dtype=float)}
+    series.update({k: np.asarray(r[k], dtype=float) for k in LINK_OUTPUTS})
+    v0, v1 = float(series["V3"][0]), float(series["V3"][-1])
+    path_len = float(np.sum(np.hypot(np.diff(series["X3"]), np.diff(series["Y3"]))))
+    res = {"key": key, "sex": sex, "percentile": pct, "scale": scale,
+           "middle_finger_mm": scale * anthropometry.LINKAGE_DESIGN_LENGTH_MM,
+           "tip_speed_start_mm_s": 1e3 * v0, "tip_speed_end_mm_s": 1e3 * v1,
+           "tip_speed_drop_pct": 100.0 * (v0 - v1) / v0, "tip_path_length_mm": 1e3 * path_len,
+           "peak_tip_acceleration_mm_s2": 1e3 * float(np.max(series["A3"]))}
+    return {"metrics": res, "series": series}
+
+
+def _inverse_signal(t, cycles, reading):
+    th, om, dom = noload.motion_law(t, cycles, reading)
+    names = [f"{q}_{j}" for q in ("theta", "omega", "domega") for j in JOINTS]
+    sig = np.zeros(len(t), dtype=[("time", float)] + [(n, float) for n in names])
+    sig["time"] = t
+    for i, j in enumerate(JOINTS):
+        sig["theta_" + j], sig["omega_" + j], sig["domega_" + j] = th[i], om[i], dom[i]
+    return sig
+
+
+def _fmu_inverse(fmu, params, cycles, reading, interface=INTERFACE):
+    """The FingerInverseDynamics FMU along one cycle of the law, on noload's grid.
+
+    The grid is noload's (``SAMPLES`` uniform samples, end point excluded)
+    plus one more point: in CS fmpy records the outputs of the inputs held
+    from t_k at t_k + h, so the CS rows 1..n are y(t_0..t_{n-1}); in ME the
+    rows 0..n-1 are (see the finger_dynamics study).
+    """
+    T = noload.period(cycles, reading)
+    n = SAMPLES
+    dt = T / n
+    t_ref = np.arange(n) * dt          # exactly noload.inverse_dynamics_along_law's grid
+    t = np.arange(n + 1) * dt
+    sig = _inverse_signal(t, cycles, reading)
+    r = run_fmu(fmu, interface, t[-1], dt, start_values=params, inputs=sig, output=INV_OUTPUTS)
+    if len(r) != n + 1 or np.max(np.abs(r["time"] - t)) > 1e-12:
+        raise RuntimeError("unexpected output grid from fmpy")
+    rows = slice(1, n + 1) if interface == "CoSimulation" else slice(0, n)
+    th, om, dom = noload.motion_law(t_ref, cycles, reading)
+    res = {"t": t_ref, "theta": th, "omega": om, "domega": dom, "period": T,
+           "w": noload.angular_frequency(cycles, reading)}
+    for name in INV_OUTPUTS:
+        res[name] = np.asarray(r[name][rows], dtype=float)
+    return res
+
+
+def _noload_numbers(res, hasser):
+    """Scalar no-load results of one inverse-dynamics run (FMU or CasADi alike)."""
+    tq = noload.torque_peaks(res)
+    pw = noload.power_candidates(res)
+    out = {}
+    for j in JOINTS:
+        out[f"peak_tau_{j}_N_mm"] = 1e3 * tq["peak"][j]
+        out[f"peak_tau_{j}_pct_hasser"] = 100.0 * 1e3 * tq["peak"][j] / hasser[j]
+    for j in JOINTS:
+        out[f"mean_P_{j}_W"] = float(np.mean(res["P_" + j]))
+    out["mean_power_W"] = pw["mean"]["mean_net_sum"]
+    for j in JOINTS:
+        out[f"max_P_{j}_W"] = pw["max"]["max_P"][j]
+    return out
+
+
+def _dynamics_case(fmu, key, sex, pct, subject, cycles, params, hasser, keep_series=False):
+    """One hand x subject of the no-load test: readings A (torques, powers) and B."""
+    res = {"key": key, "sex": sex, "percentile": pct, "subject": subject, "cycles": float(cycles),
+           "L_total_mm": 1e3 * (params["L1"] + params["L2"] + params["L3"])}
+    series = {}
+    for rd in (READING_DYN, READING_SPEED):
+        r = _fmu_inverse(fmu, params, cycles, rd)
+        nums = _noload_numbers(r, hasser)
+        om = noload.omega_max(cycles, rd)
+        nums.update({f"omega_max_{j}_rad_s": om[j] for j in JOINTS})
+        nums["period_s"] = r["period"]
+        res[rd] = nums
+        if keep_series:
+            series[rd] = r
+    return {"metrics": res, "series": series}
+
+
+# ------------------------------------------------------------------------------ running
+def _tqdm_callback(desc):
+    from dask.callbacks import Callback
+    from tqdm import tqdm
+
+    class _Bar(Callback):
+        def _start_state(self, dsk, state):
+            self._bar = tqdm(total=len(dsk), desc=desc, unit="task", leave=False)
+
+        def _posttask(self, key, result, dsk, state, worker_id):
+            self._bar.update(1)
+
+        def _finish(self, dsk, state, errored):
+            self._bar.close()
+
+    return _Bar()
+
+
+def _run(tasks, mode, workers):
+    """Run ``tasks`` (list of (function, args, kwargs)) serially or with a dask scheduler."""
+    if mode == "serial":
+        from tqdm import tqdm
+        return [f(*a, **kw) for f, a, kw in tqdm(tasks, desc="serial", unit="task", leave=False)]
+    import dask
+    lazy = [dask.delayed(f, pure=False)(*a, **kw) for f, a, kw in tasks]
+    with _tqdm_callback(f"dask {mode}"):
+        return list(dask.compute(*lazy, scheduler=mode, num_workers=workers))
+
+
+def _same(a, b):
+    """Exact (bitwise for floats) equality of nested results."""
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, np.ndarray):
+        return isinstance(b, np.ndarray) and a.shape == b.shape and np.array_equal(a, b)
+    return type(a) is type(b) and a == b
+
+
+# ------------------------------------------------------------------------------ summary
+def _stats(values):
+    v = np.asarray(values, dtype=float)
+    return {"n": int(v.size), "mean": float(v.mean()), "sd": float(v.std(ddof=1)) if v.size > 1 else 0.0,
+            "min": float(v.min()), "max": float(v.max())}
+
+
+def _scaling_law(link, ref):
+    """max over hands and outputs of max_t |y(s) - s y(1)| / max_t |s y(1)|, and per hand."""
+    per_hand, worst = {}, (0.0, None, None)
+    for c in link:
+        s = c["metrics"]["scale"]
+        devs = {}
+        for k in LENGTH_OUTPUTS:
+            law = s * ref["series"][k]
+            devs[k] = float(np.max(np.abs(c["series"][k] - law)) / np.max(np.abs(law)))
+        devs["alpha"] = float(np.max(np.abs(c["series"]["alpha"] - ref["series"]["alpha"])))
+        k = max(LENGTH_OUTPUTS, key=devs.get)
+        per_hand[c["metrics"]["key"]] = {"max_rel_deviation": devs[k], "worst_output": k,
+                                         "alpha_max_abs_deviation_rad": devs["alpha"]}
+        if devs[k] >= worst[0]:
+            worst = (devs[k], c["metrics"]["key"], k)
+    return {"max_rel_deviation": worst[0], "worst_hand": worst[1], "worst_output": worst[2],
+            "alpha_max_abs_deviation_rad": max(v["alpha_max_abs_deviation_rad"] for v in per_hand.values()),
+            "per_hand": per_hand}
+
+
+def _write_rows(path, rows, keys):
+    with open(path, "w") as fh:
+        fh.write(",".join(keys) + "\n")
+        for r in rows:
+            fh.write(",".join(f"{r[k]:.10g}" if isinstance(r[k], float) else str(r[k]) for k in keys) + "\n")
+
+
+def _flat(m):
+    row = {k: m[k] for k in ("key", "sex", "percentile", "subject", "cycles", "L_total_mm")}
+    for rd in (READING_DYN, READING_SPEED):
+        for k, v in m[rd].items():
+            row[f"{k}_{rd}"] = v
+    return row
+
+
+# ------------------------------------------------------------------------------ figures
+def _figures(out, link, ref_link, dyn_cases, hasser, percentiles):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    # linkage: tip speed of every hand and the scaled reference
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    cmap = plt.get_cmap("viridis")
+    for c in link:
+        m = c["metrics"]
+        col = cmap(PERCENTILES.index(m["percentile"]) / (len(PERCENTILES) - 1) if m["percentile"] in PERCENTILES
+                   else 0.5)
+        ls = "-" if m["sex"] == "M" else "--"
+        axes[0].plot(c["series"]["time"], 1e3 * c["series"]["V3"], ls, color=col,
+                     label=f"{m['sex']} P{m['percentile']} (s = {m['scale']:.4f})")
+        axes[1].plot(1e3 * c["series"]["X3"], 1e3 * c["series"]["Y3"], ls, color=col)
+    axes[0].plot(ref_link["series"]["time"], 1e3 * ref_link["series"]["V3"], "k:", label="design, 80 mm")
+    axes[1].plot(1e3 * ref_link["series"]["X3"], 1e3 * ref_link["series"]["Y3"], "k:")
+    axes[0].set_xlabel("time (s)")
+    axes[0].set_ylabel("tip speed V3 (mm/s)")
+    axes[0].set_title("linkage tip speed, DIN 33402-2 hands (solid men, dashed women)")
+    axes[0].legend(fontsize=6, ncol=2)
+    axes[1].set_xlabel("X3 (mm)")
+    axes[1].set_ylabel("Y3 (mm)")
+    axes[1].set_aspect("equal")
+    axes[1].set_title("tip paths (A at the origin)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "fig_linkage_tip_speed.png", dpi=120)
+    plt.close(fig)
+
+    # no-load: peak torque (% of Hasser's limit) against the subject's cycles
+    subj = [c for c in dyn_cases if c["subject"] not in ("mean", "Table 11")]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), sharey=False)
+    for ax, j in zip(axes, JOINTS):
+        for sex, mk in (("M", "o"), ("F", "s")):
+            for p in percentiles:
+                pts = [c for c in subj if c["sex"] == sex and c["percentile"] == p]
+                if not pts:
+                    continue
+                col = cmap(PERCENTILES.index(p) / (len(PERCENTILES) - 1) if p in PERCENTILES else 0.5)
+                ax.scatter([c["cycles"] + (0.15 if sex == "F" else -0.15) for c in pts],
+                           [c[READING_DYN][f"peak_tau_{j}_pct_hasser"] for c in pts], marker=mk, s=18,
+                           color=col, label=f"{sex} P{p}", alpha=0.8)
+        ax.set_xlabel("cycles in 10 s (subject's N, Table 9)")
+        ax.set_ylabel(f"peak |C_m| {j.upper()} (% of Hasser's {hasser[j]:g} N mm)")
+        ax.set_title(f"{j.upper()}, reading {READING_DYN}")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    fig.savefig(out / "fig_peak_torque_vs_cycles.png", dpi=120)
+    plt.close(fig)
+
+    # box plots per sex
+    groups = [("peak_tau_{j}_pct_hasser", "peak |C_m| (% of Hasser's limit)"),
+              ("max_P_{j}_W", "max joint power max_t P_j (W)"),
+              ("mean_P_{j}_W", "mean joint power (W)")]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.4))
+    for ax, (pat, lab) in zip(axes, groups):
+        data, labels = [], []
+        for j in JOINTS:
+            for sex, _ in SEXES:
+                data.append([c[READING_DYN][pat.format(j=j)] for c in subj if c["sex"] == sex])
+                labels.append(f"{j.upper()}\n{sex}")
+        bp = ax.boxplot(data, patch_artist=True)
+        ax.set_xticks(range(1, len(labels) + 1), labels)
+        for i, b in enumerate(bp["boxes"]):
+            b.set_facecolor("C0" if i % 2 == 0 else "C3")
+            b.set_alpha(0.5)
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+    axes[1].set_title(f"no-load test across the population (reading {READING_DYN}; sizes P5-P95 x Table 9 subjects)")
+    fig.tight_layout()
+    fig.savefig(out / "fig_population_boxplots.png", dpi=120)
+    plt.close(fig)
+
+
+# --------------------------------------------------------------------------------- main
+def _cases(percentiles, subjects_per_sex):
+    subjects = read_table("noload_cycles")
+    dyn = []
+    for sex, name in SEXES:
+        subs = [s for s in subjects if s["sex"] == sex]
+        if subjects_per_sex is not None:
+            subs = subs[:subjects_per_sex]
+        mean_n = noload.CYCLES_MEN if sex == "M" else noload.CYCLES_WOMEN
+        for p in percentiles:
+            params = anthropometry.finger_parameters(sex, p, "index")
+            for s in subs:
+                dyn.append((f"{sex}_P{p}_{s['subject']}", sex, p, s["subject"], float(s["cycles_in_10_s"]), params))
+            dyn.append((f"{sex}_P{p}_mean", sex, p, "mean", mean_n, params))
+    # the Table 11 reference hand at the men's mean N: the finger_dynamics study's case
+    from fingersim.models.finger_dynamics import default_parameters
+    dyn.append(("Table11_mean_men", "ref", 0, "Table 11", noload.CYCLES_MEN, default_parameters()))
+    return dyn
+
+
+def main(out_dir, fmu_dir="fmu", workers=None, *, percentiles=PERCENTILES, subjects_per_sex=None,
+         schedulers=("serial", "threads", "processes")):
+    """Run the study and write its results to ``out_dir``; return the metrics.
+
+    Parameters
+    ----------
+    out_dir, fmu_dir : path-like
+    workers : int, optional
+        dask workers (default: the machine's CPU count).
+    percentiles : sequence of float
+        DIN percentiles of the sweep (default 5, 25, 50, 75, 95).
+    subjects_per_sex : int, optional
+        Use only the first subjects of each sex in Table 9 (reduced sweep).
+    schedulers : sequence of {'serial', 'threads', 'processes'}
+        Ways to run the cases; each is timed, all results must be identical,
+        and the results of the last one are reported.
+    """
+    t_start = time.time()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    workers = int(workers or os.cpu_count() or 1)
+    percentiles = tuple(percentiles)
+    pub = noload.published()
+    hasser = dict(pub["hasser_max_torque"])
+    _make_picklable()
+
+    # extract each FMU once (fmpy simulates an extracted directory without unzipping it per run)
+    tmp = Path(tempfile.mkdtemp(prefix="population_sweep_"))
+    try:
+        from fmpy import extract
+        link_fmu = extract(str(fmu_path(fmu_dir, "UnderactuatedFinger", FMI_VERSION)), unzipdir=str(tmp / "link"))
+        inv_fmu = extract(str(fmu_path(fmu_dir, "FingerInverseDynamics", FMI_VERSION)), unzipdir=str(tmp / "inv"))
+        inv_fmu2 = extract(str(fmu_path(fmu_dir, "FingerInverseDynamics", 2)), unzipdir=str(tmp / "inv2"))
+
+        # ---------------------------------------------------------------- the cases
+        base = {v.name: float(v.start) for v in linkage.build().parameters if v.name in linkage.GEOMETRY_NAMES}
+        link_specs = [("design", "-", 0, 1.0)]
+        for sex, _ in SEXES:
+            for p in percentiles:
+                link_specs.append((f"{sex}_P{p}", sex, p, anthropometry.linkage_scale(sex, p)))
+        dyn_specs = _cases(percentiles, subjects_per_sex)
+        tasks = [(_linkage_case, (link_fmu, k, sex, p, s, base), {}) for k, sex, p, s in link_specs]
+        tasks += [(_dynamics_case, (inv_fmu, k, sex, p, sub, n, prm, hasser), {})
+                  for k, sex, p, sub, n, prm in dyn_specs]
+
+        # ---------------------------------------------------------------- run and time
+        timing, results = {}, {}
+        for mode in schedulers:
+            t0 = time.perf_counter()
+            results[mode] = _run(tasks, mode, workers)
+            timing[mode] = time.perf_counter() - t0
+        modes = list(schedulers)
+        identical = {m: _same(results[modes[0]], results[m]) for m in modes[1:]}
+        if not all(identical.values()):
+            raise RuntimeError(f"the schedulers disagree: {identical}")
+        spawn = None
+        if "processes" in schedulers:   # the cost of starting the worker processes alone
+            import dask
+            t0 = time.perf_counter()
+            dask.compute(*[dask.delayed(abs, pure=False)(-i) for i in range(workers)], scheduler="processes",
+                         num_workers=workers)
+            spawn = time.perf_counter() - t0
+        final = results[modes[-1]]
+        link_res, dyn_res = final[:len(link_specs)], final[len(link_specs):]
+
+        # ---------------------------------------------------------------- FMU vs CasADi
+        pick = []
+        for want in ("Table11_mean_men",
+                     f"M_P{percentiles[len(percentiles) // 2]}_mean",
+                     f"F_P{percentiles[0]}_mean", f"M_P{percentiles[-1]}_mean"):
+            pick += [s for s in dyn_specs if s[0] == want and s not in pick]
+        subj_specs = [s for s in dyn_specs if s[3] not in ("mean", "Table 11")]
+        if subj_specs:   # the fastest and the slowest subject
+            pick.append(max(subj_specs, key=lambda s: (s[4], s[2])))
+            pick.append(min(subj_specs, key=lambda s: (s[4], -s[2])))
+        xcheck = []
+        for k, sex, p, sub, n, prm in pick:
+            for rd in (READING_DYN, READING_SPEED):
+                cas = noload.inverse_dynamics_along_law(n, rd, prm, SAMPLES)
+                cn = _noload_numbers(cas, hasser)
+                for label, f in (("FMI3 CS", inv_fmu), ("FMI2 CS", inv_fmu2)):
+                    fr = _fmu_inverse(f, prm, n, rd)
+                    dev = max(float(np.max(np.abs(fr[o] - cas[o])) / np.max(np.abs(cas[o]))) for o in INV_OUTPUTS)
+                    fn = _noload_numbers(fr, hasser)
+                    ndev = max(abs(fn[q] - cn[q]) / abs(cn[q]) for q in cn)
+                    xcheck.append({"key": k, "reading": rd, "fmu": label, "max_rel_deviation_series": dev,
+                                   "max_rel_deviation_numbers": float(ndev),
+                                   "mean_power_W_fmu": fn["mean_power_W"], "mean_power_W_casadi": cn["mean_power_W"]})
+        sweep_by_key = {c["metrics"]["key"]: c["metrics"] for c in dyn_res}
+        # the sweep's own numbers (from the scheduler runs) against CasADi
+        sweep_vs_casadi = 0.0
+        for k, sex, p, sub, n, prm in pick:
+            for rd in (READING_DYN, READING_SPEED):
+                cn = _noload_numbers(noload.inverse_dynamics_along_law(n, rd, prm, SAMPLES), hasser)
+                sweep_vs_casadi = max(sweep_vs_casadi, max(abs(sweep_by_key[k][rd][q] - cn[q]) / abs(cn[q])
+                                                           for q in cn))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+    # -------------------------------------------------------------------- linkage results
+    ref_link = link_res[0]
+    hands = link_res[1:]
+    law = _scaling_law(hands, ref_link)
+    # the linkage FMU against the CasADi model (fingersim.simulate: CVODES + Newton) for the middle size
+    from fingersim.simulate import simulate
+    grid = np.round(np.arange(0.0, linkage.DURATION + LINK_STEP / 2, LINK_STEP), 12)
+    link_x = []
+    for c in hands:
+        mc = c["metrics"]
+        if mc["percentile"] != percentiles[len(percentiles) // 2]:
+            continue
+        cas = simulate(linkage.build(scale=mc["scale"]), grid)
+        if len(cas) != len(c["series"]["time"]) or np.max(np.abs(cas["time"] - c["series"]["time"])) > 1e-9:
+            raise RuntimeError("linkage FMU and CasADi grids differ")
+        dev = {k: float(np.max(np.abs(c["series"][k] - cas[k])) / np.max(np.abs(cas[k]))) for k in LENGTH_OUTPUTS}
+        k = max(dev, key=dev.get)
+        link_x.append({"key": mc["key"], "scale": mc["scale"], "max_rel_deviation": dev[k], "worst_output": k,
+                       "tip_speed_start_mm_s_casadi": 1e3 * float(cas["V3"][0]),
+                       "tip_speed_end_mm_s_casadi": 1e3 * float(cas["V3"][-1])})
+    link_rows = [c["metrics"] for c in link_res]
+    _write_rows(out / "linkage_hands.csv", link_rows, list(link_rows[0]))
+    cols = {"time_s": ref_link["series"]["time"]}
+    for c in link_res:
+        cols[f"V3_{c['metrics']['key']}_mm_s"] = 1e3 * c["series"]["V3"]
+    with open(out / "linkage_tip_speed.csv", "w") as fh:
+        fh.write(",".join(cols) + "\n")
+        for row in np.column_stack(list(cols.values())):
+            fh.write(",".join(f"{v:.12g}" for v in row) + "\n")
+
+    # -------------------------------------------------------------------- no-load results
+    dyn_m = [c["metrics"] for c in dyn_res]
+    flat = [_flat(m) for m in dyn_m]
+    _write_rows(out / "noload_cases.csv", flat, list(flat[0]))
+    subj = [m for m in dyn_m if m["subject"] not in ("mean", "Table 11")]
+    dist, dist_rows = {}, []
+    for sex, name in SEXES:
+        grp = [m for m in subj if m["sex"] == sex]
+        if not grp:
+            continue
+        dist[name] = {}
+        for rd in (READING_DYN, READING_SPEED):
+            dist[name][rd] = {q: _stats([m[rd][q] for m in grp]) for q in DIST_KEYS}
+            for q in DIST_KEYS:
+                dist_rows.append({"sex": name, "reading": rd, "quantity": q, **dist[name][rd][q]})
+    _write_rows(out / "noload_distribution.csv", dist_rows, list(dist_rows[0]))
+    _write_rows(out / "fmu_vs_casadi.csv", xcheck, list(xcheck[0]))
+
+    def closest(rd):
+        best = max(subj, key=lambda m: max(m[rd][f"peak_tau_{j}_pct_hasser"] for j in JOINTS))
+        j = max(JOINTS, key=lambda j: best[rd][f"peak_tau_{j}_pct_hasser"])
+        return {"key": best["key"], "sex": best["sex"], "percentile": best["percentile"],
+                "subject": best["subject"], "cycles": best["cycles"], "joint": j,
+                "peak_tau_N_mm": best[rd][f"peak_tau_{j}_N_mm"], "pct_of_limit": best[rd][f"peak_tau_{j}_pct_hasser"]}
+
+    # size effect at fixed N: the largest relative change of each number between the extreme sizes
+    size_effect = {}
+    for sex, name in SEXES:
+        lo = next((m for m in dyn_m if m["key"] == f"{sex}_P{percentiles[0]}_mean"), None)
+        hi = next((m for m in dyn_m if m["key"] == f"{sex}_P{percentiles[-1]}_mean"), None)
+        if lo and hi and lo is not hi:
+            size_effect[name] = {q: 100.0 * (hi[READING_DYN][q] - lo[READING_DYN][q]) / lo[READING_DYN][q]
+                                 for q in DIST_KEYS if not q.startswith("omega")}
+
+    timing_m = {f"{m}_s": timing[m] for m in modes}
+    if "serial" in timing:
+        for m in modes:
+            if m != "serial":
+                timing_m[f"speedup_{m}"] = timing["serial"] / timing[m]
+    timing_m["process_pool_start_s"] = spawn
+    timing_m["workers"] = workers
+    timing_m["cpu_count"] = os.cpu_count()
+    timing_m["tasks"] = len(tasks)
+    timing_m["fmu_runs_per_sweep"] = len(link_specs) + 2 * len(dyn_specs)
+
+    metrics = {
+        "swept": {"percentiles": list(percentiles), "sexes": [s for s, _ in SEXES],
+                  "subjects_per_sex": {name: len({m["subject"] for m in subj if m["sex"] == sex})
+                                       for sex, name in SEXES},
+                  "linkage_hands": len(hands), "noload_cases": len(dyn_m),
+                  "fmu": f"FMI {FMI_VERSION} {INTERFACE}", "samples_per_cycle": SAMPLES},
+        "linkage": {"cases": link_rows, "scaling_law": law},
+        "noload": {"cases": dyn_m, "distribution": dist, "closest_to_limits": {rd: closest(rd) for rd in
+                                                                                (READING_DYN, READING_SPEED)},
+                   "size_effect_P_lo_to_P_hi_pct": size_effect, "hasser_limit_N_mm": hasser,
+                   "reading_torques_powers": READING_DYN, "reading_speeds": READING_SPEED},
+        "fmu_vs_casadi": {"cases": xcheck, "linkage": link_x,
+                          "max_rel_deviation_series": max(x["max_rel_deviation_series"] for x in xcheck),
+                          "max_rel_deviation_numbers": max(x["max_rel_deviation_numbers"] for x in xcheck),
+                          "sweep_numbers_max_rel_deviation": sweep_vs_casadi},
+        "schedulers_identical": identical,
+        "timing": timing_m,
+    }
+    _figures(out, hands, ref_link, dyn_m, hasser, percentiles)
+    metrics["runtime_s"] = time.time() - t_start
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    (out / "report.md").write_text(_report(metrics, pub))
+    return metrics
+
+
+# ------------------------------------------------------------------------------- report
+def _report(m, pub):
+    sw, lk, nl, t = m["swept"], m["linkage"], m["noload"], m["timing"]
+    pcts = sw["percentiles"]
+    law = lk["scaling_law"]
+    L = ["# Study population_sweep", "",
+         "The prosthetic linkage of Soriano-Heras et al. (2024) and the no-load test of Chen Chen et al. "
+         "(2013) over a population of hands: men and women at the DIN 33402-2 percentiles "
+         + ", ".join(f"P{p:g}" for p in pcts) + f", run through the FMUs ({sw['fmu']}, fmpy) as independent "
+         "dask tasks.", "",
+         "## What was swept and how the models are scaled", "",
+         "- **Sizes.** DIN 33402-2 (Soriano-Heras et al. 2024, Table 1) prints the hand dimensions at the 5th, "
+         "50th and 95th percentiles only. P25 and P75 are interpolated by `fingersim.anthropometry.din33402` "
+         "linearly in the standard-normal quantile z (piecewise between P5-P50 and P50-P95; exact at the printed "
+         "points), i.e. as if each dimension were normally distributed between the printed points.",
+         "- **Linkage** (`linkage_scale`): every length and pivot coordinate `XA YA XD YD L1 L2 L12 L13 L23` of the "
+         "geometry identified from Table 2 times s = DIN middle-finger length / 80 mm (the design length, the "
+         "mean of the men's 83 mm and women's 77 mm P50 middle finger); `alpha0` and omega unchanged (the "
+         "paper's crank run, 1.658 -> 0.6988 rad in 2.4 s).",
+         "- **Finger** (`finger_parameters`, index finger): Table 11 scaled by geometric similarity with "
+         "s = DIN index length / 7.2 cm (7.2 cm = mean of the men's and women's P50 index finger, the hand "
+         "Table 11 is taken to describe): L_i, b_i, e_i ~ s, m_i ~ s^3 (constant density), I_i ~ s^5 "
+         "(Winter 2009, ch. 4: segment mass and radius of gyration in fixed proportion); stiffness k_i and "
+         "damping c_i kept at Table 11 (the paper extrapolated them from Hajian and Howe without any size "
+         "dependence, and no table gives one); g = 9.81 m/s^2.",
+         "- **Speed.** Each subject of Table 9 (`noload_cycles.csv`, 10 men, 10 women) with his or her own cycle "
+         "count N. The subjects' hand sizes are not published, so every subject is combined with every size of "
+         "the same sex (a full factorial, " + ", ".join(f"{v} {k}" for k, v in sw["subjects_per_sex"].items())
+         + " per size); in addition each size at the Table 9 mean N (26.1 men, 26 women) and the Table 11 "
+         "reference hand at N = 26.1 (the finger_dynamics study's case).",
+         f"- **Readings** (see `fingersim.noload`): torques and powers with reading {nl['reading_torques_powers']} "
+         "(w = pi N / 10, the law as printed, which reproduces Table 10 and the powers, as the paper did); "
+         f"speeds omega max with reading {nl['reading_speeds']} (pi D N / 10, which reproduces Table 9). The "
+         f"reading-B torques and powers (the measured speed) are computed too and reported beside.",
+         f"- **Measures** (one cycle, {sw['samples_per_cycle']} samples, as `noload`): peak |C_m| per joint "
+         "against Hasser's limits (" + ", ".join(f"{k.upper()} {v:g}" for k, v in nl["hasser_limit_N_mm"].items())
+         + " N mm); mean joint power = cycle mean of P_j = C_mj omega_j; mean power = cycle mean of sum_j P_j "
+         "(the paper's 1.3 W); max joint power = max_t P_j (the paper's 1.24, 1.94, 0.86 W).",
+         "- The distribution tables weight every (size, subject) pair equally: the five percentiles are a grid "
+         "over the population, not a random sample of it, so sd/min/max describe the grid (the spread is "
+         "dominated by the subjects' N, see below).", ""]
+
+    # linkage
+    L += ["## 1. Prosthetic linkage across the population", "",
+          "| hand | middle finger (mm) | scale | tip speed start (mm/s) | end (mm/s) | drop (%) | tip path (mm) | "
+          "peak tip acceleration (mm/s2) |", "|---|---|---|---|---|---|---|---|"]
+    for c in lk["cases"]:
+        name = "design (80 mm)" if c["key"] == "design" else f"{'man' if c['sex'] == 'M' else 'woman'} P{c['percentile']:g}"
+        L.append(f"| {name} | {c['middle_finger_mm']:.2f} | {c['scale']:.5f} | {c['tip_speed_start_mm_s']:.3f} | "
+                 f"{c['tip_speed_end_mm_s']:.3f} | {c['tip_speed_drop_pct']:.3f} | {c['tip_path_length_mm']:.3f} | "
+                 f"{c['peak_tip_acceleration_mm_s2']:.3f} |")
+    L += ["", "**Scaling-law check.** With every length times s and the same crank law alpha(t), the linkage is "
+          "geometrically similar: each position, velocity, acceleration and J3 of the hand must equal s times the "
+          "design (80 mm) run, and alpha must be identical, so the drop in percent is the same for every hand. "
+          f"Over all {len(lk['cases']) - 1} hands and the 22 length-carrying outputs at every 1 ms sample, "
+          f"max_t |y(s) - s y(1)| / max_t |s y(1)| is at most **{law['max_rel_deviation']:.2e}** "
+          f"({law['worst_hand']}, {law['worst_output']}); alpha deviates by at most "
+          f"{law['alpha_max_abs_deviation_rad']:.1e} rad. The law holds "
+          + ("to 1e-9 (the FMU's Newton tolerance reads in metres, 1e-13 m)." if law["max_rel_deviation"] < 1e-9
+             else "NOT to 1e-9: see metrics.json.")
+          + " The drop is " + (f"{lk['cases'][0]['tip_speed_drop_pct']:.3f} % for every hand"
+                               if max(c["tip_speed_drop_pct"] for c in lk["cases"])
+                               - min(c["tip_speed_drop_pct"] for c in lk["cases"]) < 1e-6 else "not constant (!)")
+          + " (paper: 16.4 %, 40.23 -> 33.63 mm/s for the design hand).", ""]
+
+    # no-load
+    rd, rb = nl["reading_torques_powers"], nl["reading_speeds"]
+    L += ["## 2. No-load test across the population", "",
+          f"Per sex over the {len(pcts)} sizes x the subjects' N (reading {rd} unless stated; "
+          "mean / sd / min / max):", ""]
+    labels = {**{f"peak_tau_{j}_N_mm": f"peak abs(C_m) {j.upper()} (N mm)" for j in JOINTS},
+              **{f"peak_tau_{j}_pct_hasser": f"peak abs(C_m) {j.upper()} (% of Hasser)" for j in JOINTS},
+              **{f"mean_P_{j}_W": f"mean P {j.upper()} (W)" for j in JOINTS},
+              "mean_power_W": "mean power sum_j P_j (W)",
+              **{f"max_P_{j}_W": f"max P {j.upper()} (W)" for j in JOINTS},
+              **{f"omega_max_{j}_rad_s": f"omega max {j.upper()} (rad/s)" for j in JOINTS}}
+    for name, d in nl["distribution"].items():
+        L += [f"### {name}", "", "| quantity | mean | sd | min | max |", "|---|---|---|---|---|"]
+        for q in DIST_KEYS:
+            use = rb if q.startswith("omega") else rd
+            s = d[use][q]
+            tag = f" [reading {use}]" if q.startswith("omega") else ""
+            L.append(f"| {labels[q]}{tag} | {s['mean']:.4g} | {s['sd']:.3g} | {s['min']:.4g} | {s['max']:.4g} |")
+        s = d[rb]
+        L += ["", f"With reading {rb} (the measured speed, twice reading {rd}'s w): peak |C_m| "
+              + ", ".join(f"{j.upper()} {s[f'peak_tau_{j}_N_mm']['mean']:.0f} ({s[f'peak_tau_{j}_N_mm']['min']:.0f}-"
+                          f"{s[f'peak_tau_{j}_N_mm']['max']:.0f})" for j in JOINTS)
+              + " N mm, mean power " + f"{s['mean_power_W']['mean']:.3f} ({s['mean_power_W']['min']:.3f}-"
+              f"{s['mean_power_W']['max']:.3f}) W.", ""]
+    L += ["**Closest to the limits.**"]
+    for r, c in nl["closest_to_limits"].items():
+        L.append(f"- reading {r}: {'man' if c['sex'] == 'M' else 'woman'} P{c['percentile']:g} with subject "
+                 f"{c['subject']}'s N = {c['cycles']:g}: {c['joint'].upper()} peak {c['peak_tau_N_mm']:.1f} N mm = "
+                 f"{c['pct_of_limit']:.2f} % of Hasser's limit.")
+    L.append("")
+    if nl["size_effect_P_lo_to_P_hi_pct"]:
+        L += [f"**Size against speed.** At fixed N (the Table 9 mean), going from P{pcts[0]:g} to P{pcts[-1]:g} "
+              "changes the numbers by"]
+        for name, e in nl["size_effect_P_lo_to_P_hi_pct"].items():
+            L.append(f"- {name}: peak |C_m| " + ", ".join(f"{j.upper()} {e[f'peak_tau_{j}_N_mm']:+.2f} %" for j in JOINTS)
+                     + "; max P " + ", ".join(f"{j.upper()} {e[f'max_P_{j}_W']:+.2f} %" for j in JOINTS)
+                     + f"; mean power {e['mean_power_W']:+.2f} %")
+        ns = [c["cycles"] for c in nl["cases"] if c["subject"] not in ("mean", "Table 11")]
+        L += ["", "The stiffness and damping torques (k theta, c omega; f_k + f_c = 96 % of C_m at the MCP and over "
+              "99 % at PIP and DIP in Table 10) do not depend on the size under these scaling assumptions (k, c "
+              "kept); only the dynamic part (inertia ~ s^5, gravity ~ s^4) does, and at the MCP it works against "
+              "the stiffness and damping peak, so a larger finger has a slightly *smaller* MCP peak. The mean power "
+              "is the damping loss mean_t sum_j c_j omega_j^2: independent of the size and proportional to N^2. "
+              f"The population spread of the torques and powers is therefore set by the subjects' speed N "
+              f"({min(ns):g} to {max(ns):g} cycles in 10 s), not by the hand size.", ""]
+    ref = next((c for c in nl["cases"] if c["key"] == "Table11_mean_men"), None)
+    if ref:
+        a = ref[rd]
+        L += [f"Reference hand (Table 11, N = 26.1, reading {rd}): mean power {a['mean_power_W']:.4f} W (paper 1.3), max "
+              "joint power " + ", ".join(f"{a[f'max_P_{j}_W']:.4f}" for j in JOINTS) + " W (paper "
+              + ", ".join(f"{pub['max_power'][j]:g}" for j in JOINTS) + "), peak |C_m| "
+              + ", ".join(f"{a[f'peak_tau_{j}_N_mm']:.2f}" for j in JOINTS)
+              + " N mm: the finger_dynamics study's numbers.", ""]
+
+    # cross-check
+    x = m["fmu_vs_casadi"]
+    L += ["## 3. FMU against CasADi", "",
+          "For a few hands both readings were evaluated with `noload.inverse_dynamics_along_law` (the CasADi "
+          "model) and with the FingerInverseDynamics FMUs (FMI 3 and FMI 2 CS, the CS rows aligned as in the "
+          "finger_dynamics study). Deviation of the series: max over the 15 outputs of "
+          "max_t |y_FMU - y_CasADi| / max_t |y_CasADi|; of the numbers: max relative difference of the scalar "
+          "results above.", "",
+          "| case | reading | FMU | series | numbers |", "|---|---|---|---|---|"]
+    for c in x["cases"]:
+        L.append(f"| {c['key']} | {c['reading']} | {c['fmu']} | {c['max_rel_deviation_series']:.2e} | "
+                 f"{c['max_rel_deviation_numbers']:.2e} |")
+    L += ["", f"Largest: {x['max_rel_deviation_series']:.2e} (series), {x['max_rel_deviation_numbers']:.2e} (numbers); "
+          f"the sweep's own numbers for these hands (computed in the dask workers) differ from CasADi by at most "
+          f"{x['sweep_numbers_max_rel_deviation']:.2e}."
+          + (" The FMUs' generated C and the CasADi virtual machine evaluate the same expression graph: "
+             "bit-identical on this grid." if x["max_rel_deviation_series"] == 0 else ""), ""]
+    if x["linkage"]:
+        L += ["Linkage FMU (FMI 3 CS) against the CasADi model (`fingersim.simulate`, CVODES and Newton) at 1 ms, "
+              "max over the 22 length-carrying outputs of max_t |y_FMU - y_CasADi| / max_t |y_CasADi|: "
+              + "; ".join(f"{c['key']} (s = {c['scale']:.4f}) {c['max_rel_deviation']:.1e} ({c['worst_output']}), "
+                          f"CasADi tip speed {c['tip_speed_start_mm_s_casadi']:.3f} -> "
+                          f"{c['tip_speed_end_mm_s_casadi']:.3f} mm/s" for c in x["linkage"]) + ".", ""]
+
+    # runtime
+    L += ["## Runtime and parallel speed-up", "",
+          f"{t['tasks']} tasks ({t['fmu_runs_per_sweep']} FMU runs: one linkage run per hand, two inverse-dynamics "
+          f"runs per no-load case), {t['workers']} dask workers on a machine with {t['cpu_count']} CPUs. Each "
+          "FMU is extracted once; the tasks simulate the extracted directory.", "",
+          "| scheduler | wall time (s) | speed-up vs serial |", "|---|---|---|"]
+    for k, v in t.items():
+        if k.endswith("_s") and k not in ("process_pool_start_s",):
+            mode = k[:-2]
+            sp = t.get(f"speedup_{mode}", 1.0 if mode == "serial" else None)
+            L.append(f"| {mode} | {v:.2f} | {sp:.2f} |" if sp is not None else f"| {mode} | {v:.2f} | - |")
+    L += [""]
+    if t.get("process_pool_start_s") is not None:
+        L += [f"Starting the {t['workers']} worker processes (spawn) for a no-op compute takes "
+              f"{t['process_pool_start_s']:.2f} s; the workers' imports of numpy, fmpy and fingersim (casadi) come "
+              "on top with their first task. Both are in the processes time, as is pickling the linkage "
+              "trajectories back to the parent."]
+    if "speedup_threads" in t and "speedup_processes" in t:
+        better = "processes" if t["processes_s"] < t["threads_s"] else "threads"
+        L += [f"The {better} scheduler is faster here. fmpy drives the FMU from Python (per communication step it "
+              "sets the inputs and reads the outputs through ctypes): the GIL is released only inside each C call, "
+              "so threads interleave rather than run in parallel; processes do run in parallel, at the price of "
+              "the start-up and of pickling the results."]
+    L += ["", "All schedulers gave bit-identical results: " + ", ".join(f"{k} = serial: {v}" for k, v in
+                                                                        m["schedulers_identical"].items()) + ".",
+          "", f"Total runtime of the study: {m['runtime_s']:.1f} s.", "",
+          "## Figures", "",
+          "- `fig_linkage_tip_speed.png`: tip speed and tip path of every DIN hand",
+          "- `fig_peak_torque_vs_cycles.png`: peak |C_m| (% of Hasser's limit) against the subject's N, per size",
+          "- `fig_population_boxplots.png`: peak torque, max and mean joint power per joint and sex", "",
+          "## Data", "",
+          "`linkage_hands.csv` (per hand), `linkage_tip_speed.csv` (V3 of every hand, 1 ms), `noload_cases.csv` "
+          "(every case, both readings), `noload_distribution.csv`, `fmu_vs_casadi.csv`, `metrics.json`.", ""]
+    return "\n".join(L)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1] if len(sys.argv) > 1 else "results/population_sweep",
+         sys.argv[2] if len(sys.argv) > 2 else "fmu")
