@@ -42,7 +42,9 @@ def _fmu3_slave(path):
     d = extract(str(path))
     fmu = FMU3Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
                     instanceName="bench")
-    fmu.instantiate()
+    # the default experiment of some models leaves a documented range (e.g. FingerDynamics
+    # settling under gravity past theta_pip = 0): not the subject of a benchmark
+    fmu.instantiate(logMessage=lambda env, status, category, message: None)
     return md, fmu
 
 
