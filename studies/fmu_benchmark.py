@@ -112,8 +112,9 @@ def main(out_dir, fmu_dir="fmu"):
         L.append(f"| {name} | {r['step_s']:g} | {r['fmu_cs_us']:.1f} | {r['fmpy_overhead_us']:.1f} | "
                  f"{r['fmu_own_us']:.1f} | {r['casadi_direct_us']:.1f} | {r['ratio_fmu_to_casadi']:.2f} | "
                  f"{r['ratio_fmu_own_to_casadi']:.2f} |")
-    L += ["", "The FMU step integrates the states over the step (adaptive Dormand-Prince) and solves "
-          "the implicit unknowns at every stage, so it does more work than one CasADi output "
+    L += ["", "The FMU step integrates the states over the step (adaptive Dormand-Prince) and "
+          "solves the implicit unknowns at the end of the step (and at every stage when the "
+          "derivatives depend on them), so it does more work than one CasADi output "
           "evaluation; a ratio below 1 means the compiled step is cheaper than calling the "
           "model from Python even so.", ""]
     (out / "report.md").write_text("\n".join(L))

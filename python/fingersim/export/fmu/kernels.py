@@ -116,6 +116,12 @@ def kernel_functions(model):
     return out
 
 
+def ode_uses_z(model):
+    """True if the state derivatives structurally depend on the implicit unknowns."""
+    s = symbolic_system(model)
+    return bool(s["z"].numel() and s["xdot"].numel() and ca.depends_on(s["xdot"], s["z"]))
+
+
 def cs_only(model):
     """True if the FMU of ``model`` has no Model Exchange interface.
 
@@ -213,6 +219,7 @@ def generate_c(model, out_dir):
         ("ny", len(model.outputs)), ("nz", len(z)), ("na", len(model.assertions)),
         ("nd", nd), ("sample_period", _c_double(model.sample_period if nd else 0.0)),
         ("cs_only", int(cs_only(model))),
+        ("ode_uses_z", int(ode_uses_z(model))),
         ("nvars", len(fvars)), ("vars", "vars"),
         *((k, arrays[k]) for k in ("z_guess", "z_nominal", "x_nominal", "resid_names",
                                     "assert_messages")),

@@ -79,6 +79,10 @@ typedef struct {
     int nd;                        /* number of discrete-time states xd */
     double sample_period;          /* > 0 if nd > 0: distance of the sample instants */
     int cs_only;                   /* 1: no Model Exchange interface (required if nd > 0) */
+    int ode_uses_z;                /* 0: ode does not depend on z (CasADi sparsity), so the
+                                      co-simulation integrator evaluates its stages without
+                                      solving the implicit equations; z is solved (and the
+                                      assertions checked) at the end of every step */
     int nvars;
     const fm_variable *vars;       /* sorted by value reference, vars[0] is time */
 

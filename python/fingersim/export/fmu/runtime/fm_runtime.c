@@ -422,20 +422,24 @@ static int check_asserts(fm_instance *I, double t, const double *x, const double
 /* Evaluate the model at (t, x): solve z (warm start from and result into z),
  * check the assertions, compute xdot and, if y != NULL, the outputs.
  * Returns 0 on success, else 1 with I->msg set (z unchanged then). */
-static int evaluate(fm_instance *I, double t, const double *x, double *z, double *xdot, double *y) {
+static int evaluate_at(fm_instance *I, double t, const double *x, double *z, double *xdot, double *y,
+                       int stage) {
     const fm_model *m = I->m;
     const double *args[6];
     char buf[32];
     int i;
 
-    if (solve_z(I, t, x, z)) {
+    if (stage && !m->ode_uses_z && !y) {
+        /* an integrator stage of a model whose derivatives do not use z: no
+         * Newton solve here; z is solved at the end of the step */
+    } else if (solve_z(I, t, x, z)) {
         char newton_msg[sizeof I->msg];
         memcpy(newton_msg, I->msg, sizeof newton_msg);
         /* a violated assertion (e.g. a non-positive length) explains more */
         if (!check_asserts(I, t, x, z)) memcpy(I->msg, newton_msg, sizeof newton_msg);
         return 1;
     }
-    if (check_asserts(I, t, x, z)) return 1;
+    if (!(stage && !m->ode_uses_z && !y) && check_asserts(I, t, x, z)) return 1;
 
     base_args(I, args, &t, x, I->p, z);
     if (m->nx > 0) {
@@ -465,6 +469,15 @@ static int evaluate(fm_instance *I, double t, const double *x, double *z, double
         }
     }
     return 0;
+}
+
+static int evaluate(fm_instance *I, double t, const double *x, double *z, double *xdot, double *y) {
+    return evaluate_at(I, t, x, z, xdot, y, 0);
+}
+
+/* evaluate() for an integrator stage (xdot only). */
+static int evaluate_stage(fm_instance *I, double t, const double *x, double *z, double *xdot) {
+    return evaluate_at(I, t, x, z, xdot, NULL, 1);
 }
 
 /* x = start(t, x, u, p, z): the initial states from the parameters. */
@@ -1005,7 +1018,7 @@ static int dp_step(fm_instance *I, double t, double h, double *err) {
             for (j = 0; j < s; j++) acc += DP_A[s][j] * I->k[j][i];
             xs[i] = I->x[i] + h * acc;
         }
-        if (evaluate(I, s == FM_NSTAGE - 1 ? t + h : t + DP_C[s] * h, xs, I->zs, I->k[s], NULL))
+        if (evaluate_stage(I, s == FM_NSTAGE - 1 ? t + h : t + DP_C[s] * h, xs, I->zs, I->k[s]))
             return 1;
     }
     for (i = 0; i < nx; i++) {
@@ -1205,7 +1218,7 @@ static int time_derivative(fm_instance *I, double t, const double *x, const doub
     int i;
     double dt = sqrt(DBL_EPSILON) * fmax(1.0, fabs(t)), tp = t + dt;
     dt = tp - t;   /* exactly representable */
-    if (evaluate(I, tp, x, I->zs, I->ros_ft, NULL)) return 1;
+    if (evaluate_stage(I, tp, x, I->zs, I->ros_ft)) return 1;
     for (i = 0; i < I->m->nx; i++) I->ros_ft[i] = (I->ros_ft[i] - f0[i]) / dt;
     return 0;
 }
@@ -1236,7 +1249,7 @@ static int ros_step(fm_instance *I, double t, double h, double *err) {
                 for (j = 0; j < s; j++) acc += ROS_A[s][j] * I->ros_u[j][i];
                 I->ros_y[i] = I->x[i] + acc;
             }
-            if (evaluate(I, t + ROS_ALPHA[s] * h, I->ros_y, I->zs, I->ros_f, NULL)) return 1;
+            if (evaluate_stage(I, t + ROS_ALPHA[s] * h, I->ros_y, I->zs, I->ros_f)) return 1;
             f = I->ros_f;
         }
         for (i = 0; i < nx; i++) {
@@ -1294,7 +1307,7 @@ static int integrate_ros(fm_instance *I, double tend) {
         tn = last ? tend : t + h;
         /* a trial fails if a stage or f at the new point (the next stage 1) fails */
         if (ros_step(I, t, h, &err) ||
-            (err <= 1 && evaluate(I, tn, I->x5, I->zs, I->ros_f, NULL))) {
+            (err <= 1 && evaluate_stage(I, tn, I->x5, I->zs, I->ros_f))) {
             memcpy(why, I->msg, sizeof why);
             I->n_rejected++;
             h *= 0.25;
