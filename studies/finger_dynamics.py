@@ -29,6 +29,7 @@ from fingersim.data import read_table
 from fingersim.fmurun import INTERFACES, fmu_path, run_fmu
 from fingersim.models.finger_dynamics import JOINTS
 from fingersim.results import write_csv as _write_csv
+from fingersim.results import write_rows as _write_rows
 
 #: samples per cycle of the inverse dynamics (uniform, end point excluded)
 SAMPLES = 4000
@@ -75,13 +76,6 @@ def _row(quantity, joint, paper, ours, unit, basis, note=""):
     return {"quantity": quantity, "joint": joint, "paper": float(paper), "ours": float(ours),
             "unit": unit, "abs_distance": float(ours - paper), "rel_distance_pct": _pct(ours, paper),
             "basis": basis, "note": note}
-
-
-def _write_rows(path, rows, keys):
-    with open(path, "w") as fh:
-        fh.write(",".join(keys) + "\n")
-        for r in rows:
-            fh.write(",".join(f"{r[k]:.10g}" if isinstance(r[k], float) else str(r[k]) for k in keys) + "\n")
 
 
 def _cs_method(path):

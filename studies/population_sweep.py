@@ -39,6 +39,7 @@ from fingersim.data import read_table
 from fingersim.fmurun import fmu_path, run_fmu
 from fingersim.models import linkage
 from fingersim.models.finger_dynamics import JOINTS
+from fingersim.results import write_rows as _write_rows
 
 PERCENTILES = (5, 25, 50, 75, 95)
 SEXES = (("M", "men"), ("F", "women"))
@@ -231,13 +232,6 @@ def _scaling_law(link, ref):
     return {"max_rel_deviation": worst[0], "worst_hand": worst[1], "worst_output": worst[2],
             "alpha_max_abs_deviation_rad": max(v["alpha_max_abs_deviation_rad"] for v in per_hand.values()),
             "per_hand": per_hand}
-
-
-def _write_rows(path, rows, keys):
-    with open(path, "w") as fh:
-        fh.write(",".join(keys) + "\n")
-        for r in rows:
-            fh.write(",".join(f"{r[k]:.10g}" if isinstance(r[k], float) else str(r[k]) for k in keys) + "\n")
 
 
 def _flat(m):

@@ -6,7 +6,7 @@ import os
 
 import numpy as np
 
-__all__ = ["write_csv"]
+__all__ = ["write_csv", "write_rows"]
 
 
 def write_csv(path, columns, names=None, fmt="%.17g"):
@@ -29,3 +29,11 @@ def write_csv(path, columns, names=None, fmt="%.17g"):
         raise ValueError("write_csv: no columns to write")
     data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
     np.savetxt(os.fspath(path), data, delimiter=",", header=",".join(names), comments="", fmt=fmt)
+
+
+def write_rows(path, rows, keys):
+    """Write rows (dicts of numbers and strings) as CSV; floats with 10 significant digits."""
+    with open(os.fspath(path), "w") as fh:
+        fh.write(",".join(keys) + "\n")
+        for r in rows:
+            fh.write(",".join(f"{r[k]:.10g}" if isinstance(r[k], float) else str(r[k]) for k in keys) + "\n")
