@@ -41,6 +41,7 @@ Examples
 from __future__ import annotations
 
 import ctypes
+import math
 import os
 import shutil
 import tempfile
@@ -252,8 +253,6 @@ class _Instance:
             cb = fmi2_callbacks(self._sink)
             self._cb = cb
             self._instantiate(lambda: fmu.instantiate(callbacks=cb, loggingOn=True))
-            self._get = fmu.fmi2GetReal
-            self._set = fmu.fmi2SetReal
             self._vrtype, self._valtype = fmi2.fmi2ValueReference, fmi2.fmi2Real
         else:
             self._t = fmi3
@@ -261,9 +260,6 @@ class _Instance:
             self._cb = self._log3
             self._instantiate(lambda: fmu.instantiate(loggingOn=True, logMessage=self._log3))
             self._vrtype, self._valtype = fmi3.fmi3ValueReference, fmi3.fmi3Float64
-            get3, set3 = fmu.fmi3GetFloat64, fmu.fmi3SetFloat64
-            self._get = lambda c, vr, n, val: get3(c, vr, n, val, n)
-            self._set = lambda c, vr, n, val: set3(c, vr, n, val, n)
         self.fmu = fmu
         if cats:
             try:
@@ -304,30 +300,47 @@ class _Instance:
             raise FMUError(f"{self.comp.name}: cannot instantiate {self.comp.path}: {e}"
                            f"{self._log_text()}") from None
 
-    # ---------------------------------------------------------------- buffers
-    def buffer(self, vrs):
-        """Value-reference and value buffers, with a numpy view on the values."""
+    # ---------------------------------------------------------------- raw calls
+    def raw(self, name):
+        """The FMU's own ``fmi2<name>``/``fmi3<name>`` C function (argument types set by fmpy).
+
+        The compiled plan calls these directly with preallocated arguments and
+        checks the returned status itself (:meth:`fail`), bypassing fmpy's
+        Python wrappers.
+        """
+        prefix = "fmi2" if self.comp.version == 2 else "fmi3"
+        return getattr(self.fmu.dll, prefix + name), prefix + name
+
+    def fail(self, function, status, t):
+        """Raise the :class:`FMUError` of a call that returned ``status`` (> Warning)."""
+        labels = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
+        label = labels[status] if 0 <= status < len(labels) else str(status)
+        raise FMUError(f"{self.comp.name}: {function} returned {label}{self._where(t)}{self._log_text()}")
+
+    def value_refs(self, vrs):
+        return (self._vrtype * len(vrs))(*vrs)
+
+    def values_call(self, what, vrs, view):
+        """A call ``do(t)`` that gets or sets (``what``: 'Get' or 'Set') the Real/Float64
+        variables ``vrs`` from/into ``view``, a float64 array whose memory the call uses
+        in place (keep it alive)."""
+        vr = self.value_refs(vrs)
         n = len(vrs)
-        vr = (self._vrtype * n)(*vrs)
-        val = (self._valtype * n)()
-        return vr, val, np.frombuffer(val, dtype=np.float64)
-
-    def getter(self, vrs):
-        vr, val, view = self.buffer(vrs)
-        get, comp, n = self._get, self.fmu.component, len(vrs)
-
-        def do():
-            get(comp, vr, n, val)
-            return view
+        buf = (ctypes.c_double * n).from_address(view.ctypes.data) if n else None
+        f, fname = self.raw(what + ("Real" if self.comp.version == 2 else "Float64"))
+        comp, fail = self.fmu.component, self.fail
+        if self.comp.version == 2:
+            def do(t):
+                st = f(comp, vr, n, buf)
+                if st > 1:
+                    fail(fname, st, t)
+        else:
+            def do(t):
+                st = f(comp, vr, n, buf, n)
+                if st > 1:
+                    fail(fname, st, t)
+        do.keep = (vr, buf, view)
         return do
-
-    def setter(self, vrs):
-        vr, val, view = self.buffer(vrs)
-        setf, comp, n = self._set, self.fmu.component, len(vrs)
-
-        def do():
-            setf(comp, vr, n, val)
-        return view, do
 
     # ---------------------------------------------------------------- lifecycle
     def initialize(self, start, stop):
@@ -337,9 +350,7 @@ class _Instance:
             self.call("setupExperiment", fmu.setupExperiment, None, start, stop, t=start)
         if starts:
             vrs = [comp.vars[k].valueReference for k in starts]
-            view, setv = self.setter(vrs)
-            view[:] = list(starts.values())
-            self.call("set start values", setv, t=start)
+            self.values_call("Set", vrs, np.array(list(starts.values()), dtype=np.float64))(start)
         if comp.version == 2:
             self.call("enterInitializationMode", fmu.enterInitializationMode, t=start)
         else:
@@ -643,14 +654,23 @@ class System:
 
 # ============================================================================ execution plan
 class _Plan:
-    """The compiled propagation of one run: slots, per-level actions, instances."""
+    """The compiled propagation of one run: direct FMI calls on preallocated buffers.
+
+    Every port of the graph (and every extra record) owns one slot of a float64
+    array ``sig``; the slots of one FMU get (or set) are contiguous, so the FMU
+    writes its outputs straight into ``sig`` (reads its inputs from it) through
+    its own C function, called with prebuilt arguments. A communication point is
+    then a short list of calls (gets, copies into the input slots, sets, block
+    evaluations), a finiteness check, one copy of the recorded slots into the
+    preallocated result, and the doSteps: the same FMI calls in the same order
+    with the same values as a hand-written ctypes loop over the same FMUs.
+    """
 
     def __init__(self, system, level, extra):
         self.sys = system
         self.level = level
         self.extra = extra
         self.insts = {}
-        self.t = None
 
     def open(self, start, stop):
         sysm = self.sys
@@ -661,158 +681,174 @@ class _Plan:
         for inst in self.insts.values():
             inst.initialize(start, stop)
 
-        # slots: every port in the graph, then extra records, then delay holds
         ports = sorted(self.level, key=lambda n: (self.level[n], n))
-        slot = {n: k for k, n in enumerate(ports)}
-        extra_new = [r for r in self.extra if r not in slot]
-        for r in extra_new:
-            slot[r] = len(slot)
-        self.slot = slot
+        extra_new = [r for r in self.extra if r not in self.level]
+        src_of = {d: s for s, d, dl in sysm._conns if not dl}     # input port -> source port
         delayed = [(s, d) for s, d, dl in sysm._conns if dl]
-        nslots = len(slot) + len(delayed)
-        sig = np.zeros(nslots)
-        self.sig = sig
-        src_of = {}                        # input port -> slot it copies from
-        holds = []                         # (hold slot, src slot)
-        for s, d, dl in sysm._conns:
-            if not dl:
-                src_of[d] = slot[s]
+
+        # the actions of a communication point, in propagation order, each a list of
+        # ports; slots are assigned in this order so that each FMU call is contiguous
+        groups = []                        # (kind, component, [ports])
+        nlev = max(self.level.values(), default=-1) + 1
+        for L in range(nlev):
+            by_comp = {}
+            for n in ports:
+                if self.level[n] == L:
+                    by_comp.setdefault(_split(n)[0], []).append(n)
+            for cname, ns in by_comp.items():
+                c = comps[cname]
+                outs = [n for n in ns if _split(n)[1] in c.outputs]
+                ins = [n for n in ns if _split(n)[1] in c.inputs and n in sysm._dst]
+                if c.kind == "FMU":
+                    if outs:
+                        groups.append(("get", cname, outs))
+                    if ins:
+                        groups.append(("set", cname, ins))
+                else:
+                    if ins:
+                        groups.append(("copy", cname, ins))
+                    if outs:
+                        groups.append(("eval", cname, outs))
+        for name, c in comps.items():   # a block whose outputs are all unconnected still runs
+            if c.kind == "block" and not c.outputs:
+                groups.append(("eval", name, []))
+        by_comp = {}                    # extra records of FMUs (values after the propagation)
+        for r in extra_new:
+            by_comp.setdefault(_split(r)[0], []).append(r)
+        for cname, ns in by_comp.items():
+            groups.append(("get", cname, ns))
+
+        slot = {}
+        for _, _, ns in groups:
+            for n in ns:
+                slot.setdefault(n, len(slot))
+        for n in ports + extra_new:     # unconnected block inputs, block outputs of no group
+            slot.setdefault(n, len(slot))
+        nrec = len(slot)
+        hold_of = {}                    # delayed input port -> its hold slot
+        holds = []                      # (hold slot, source slot)
         for k, (s, d) in enumerate(delayed):
-            hs = len(slot) + k
-            src_of[d] = hs
-            holds.append((hs, slot[s]))
+            hold_of[d] = nrec + k
+            holds.append((nrec + k, slot[s]))
+        self.slot, self.nrec = slot, nrec
+        sig = np.zeros(nrec + len(holds))
+        self.sig = sig
+        cv = (ctypes.c_double * len(sig)).from_address(sig.ctypes.data) if len(sig) else None
+        self.cv = cv
+        for s_, d in delayed:
             di, dv = _split(d)
             c = comps[di]
-            sig[hs] = c.start_of(dv) if c.kind == "FMU" else c.start_values.get(dv, 0.0)
-        self.hold_dst = np.array([h for h, _ in holds], dtype=int)
-        self.hold_src = np.array([s for _, s in holds], dtype=int)
-        for name, c in comps.items():       # unconnected block inputs keep their start value
+            sig[hold_of[d]] = c.start_of(dv) if c.kind == "FMU" else c.start_values.get(dv, 0.0)
+        for name, c in comps.items():   # unconnected block inputs keep their start value
             if c.kind == "block":
                 for i, v in c.start_values.items():
                     sig[slot[f"{name}.{i}"]] = v
 
+        def source(n):
+            return hold_of[n] if n in hold_of else slot[src_of[n]]
+
         actions = []
-        nlev = max(self.level.values(), default=-1) + 1
-        for L in range(nlev):
-            here = [n for n in ports if self.level[n] == L]
-            by_comp = {}
-            for n in here:
-                by_comp.setdefault(_split(n)[0], []).append(n)
-            for cname, ns in by_comp.items():
-                c = comps[cname]
-                outs = [n for n in ns if _split(n)[1] in c.outputs]
-                ins = [n for n in ns if _split(n)[1] in c.inputs and n in src_of]
-                if c.kind == "FMU":
-                    inst = self.insts[cname]
-                    if outs:
-                        actions.append(self._fmu_get(inst, outs))
-                    if ins:
-                        actions.append(self._fmu_set(inst, ins, src_of))
+        for kind, cname, ns in groups:
+            c = comps[cname]
+            if kind in ("get", "set"):
+                inst = self.insts[cname]
+                vrs = [c.vars[_split(n)[1]].valueReference for n in ns]
+                k0 = slot[ns[0]]
+                call = inst.values_call("Get" if kind == "get" else "Set", vrs, sig[k0:k0 + len(ns)])
+                if kind == "get":
+                    actions.append(call)
                 else:
-                    if ins:
-                        actions.append(self._copy([slot[n] for n in ins], [src_of[n] for n in ins]))
-                    if outs:
-                        actions.append(self._block_eval(c))
-        for name, c in comps.items():   # a block whose outputs are all unconnected still runs
-            if c.kind == "block" and not c.outputs:
+                    actions.append(self._copy_then(call, [(slot[n], source(n)) for n in ns]))
+            elif kind == "copy":
+                actions.append(self._copy_then(None, [(slot[n], source(n)) for n in ns]))
+            else:
                 actions.append(self._block_eval(c))
-        # extra records of FMUs (values after the propagation)
-        by_comp = {}
-        for r in extra_new:
-            by_comp.setdefault(_split(r)[0], []).append(r)
-        for cname, ns in by_comp.items():
-            actions.append(self._fmu_get(self.insts[cname], ns))
         self.actions = actions
+        self.holds = holds
         self.blocks = [c for c in comps.values() if c.kind == "block"]
         self.block_in = {c.name: [(i, slot[f"{c.name}.{i}"]) for i in c.inputs] for c in self.blocks}
         self.record_names = list(dict.fromkeys(
             [n for s, d, _ in sysm._conns for n in (s, d)]
             + [f"{c.name}.{p}" for c in self.blocks for p in c.inputs + c.outputs]
             + self.extra))
-        self.record_idx = np.array([slot[n] for n in self.record_names], dtype=int)
 
     # ---------------------------------------------------------------- actions
-    def _fmu_get(self, inst, names):
-        vrs = [inst.comp.vars[_split(n)[1]].valueReference for n in names]
-        get = inst.getter(vrs)
-        idx = np.array([self.slot[n] for n in names], dtype=int)
-        sig, call = self.sig, inst.call
-        state = self
+    def _copy_then(self, call, pairs):
+        """Copy each (dst, src) slot pair, then ``call(t)`` (a set) if given."""
+        cv = self.cv
+        if call is None:
+            def act(t):
+                for d, s in pairs:
+                    cv[d] = cv[s]
+        elif len(pairs) == 1:
+            (d, s), = pairs
 
-        def act():
-            sig[idx] = call("getReal/getFloat64", get, t=state.t)
-        return act
-
-    def _fmu_set(self, inst, names, src_of):
-        vrs = [inst.comp.vars[_split(n)[1]].valueReference for n in names]
-        view, setv = inst.setter(vrs)
-        dst = np.array([self.slot[n] for n in names], dtype=int)
-        src = np.array([src_of[n] for n in names], dtype=int)
-        sig, call = self.sig, inst.call
-        state = self
-
-        def act():
-            v = sig[src]
-            sig[dst] = v
-            view[:] = v
-            call("setReal/setFloat64", setv, t=state.t)
-        return act
-
-    def _copy(self, dst, src):
-        sig = self.sig
-        dst, src = np.array(dst, dtype=int), np.array(src, dtype=int)
-
-        def act():
-            sig[dst] = sig[src]
+            def act(t):
+                cv[d] = cv[s]
+                call(t)
+        else:
+            def act(t):
+                for d, s in pairs:
+                    cv[d] = cv[s]
+                call(t)
+        act.keep = call
         return act
 
     def _block_eval(self, c):
-        sig = self.sig
+        cv = self.cv
         ins = [(i, self.slot[f"{c.name}.{i}"]) for i in c.inputs]
-        out_idx = np.array([self.slot[f"{c.name}.{o}"] for o in c.outputs], dtype=int)
+        out_idx = [self.slot[f"{c.name}.{o}"] for o in c.outputs]
         fn, ft, conv = c.fn, c.feedthrough_flag, c.convert
-        state = self
 
-        def act():
-            t = state.t
+        def act(t):
             try:
-                y = fn(t, {i: float(sig[k]) for i, k in ins}) if ft else fn(t)
+                y = fn(t, {i: cv[k] for i, k in ins}) if ft else fn(t)
             except CosimError:
                 raise
             except Exception as e:  # a user's block: report which block failed, keep the cause
                 raise BlockError(f"block {c.name} raised {type(e).__name__} at t = {t:.9g}: {e}") from e
-            if len(out_idx):
-                sig[out_idx] = conv(y, t)
+            if out_idx:
+                for k, v in zip(out_idx, conv(y, t)):
+                    cv[k] = v
         return act
 
     # ---------------------------------------------------------------- loop
     def _check_finite(self, t):
         sig = self.sig
-        if not np.isfinite(sig).all():
-            bad = int(np.flatnonzero(~np.isfinite(sig))[0])
-            name = next((n for n, k in self.slot.items() if k == bad), None)
-            if name is None:    # a delay hold; report its source
-                j = int(np.flatnonzero(self.hold_dst == bad)[0])
-                src = int(self.hold_src[j])
-                name = next(n for n, k in self.slot.items() if k == src)
-            raise NonFiniteError(f"{name} = {sig[bad]} at t = {t:.9g}")
+        if np.isfinite(sig).all():
+            return                       # the quick sum overflowed: all values are finite
+        bad = int(np.flatnonzero(~np.isfinite(sig))[0])
+        name = next((n for n, k in self.slot.items() if k == bad), None)
+        if name is None:    # a delay hold; report its source
+            src = next(s for h, s in self.holds if h == bad)
+            name = next(n for n, k in self.slot.items() if k == src)
+        raise NonFiniteError(f"{name} = {sig[bad]} at t = {t:.9g}")
 
-    def loop(self, start, h, nsteps, progress):
-        sig, actions = self.sig, self.actions
-        rec = np.empty((nsteps + 1, len(self.record_idx)))
-        record_idx = self.record_idx
-        hold_dst, hold_src = self.hold_dst, self.hold_src
-        has_hold = len(hold_dst) > 0
-        steppers = []
+    def _steppers(self):
+        """One ``(doStep, component, inst, terminate flag)`` per FMU, in system order."""
+        out = []
         for inst in self.insts.values():
+            f, fname = inst.raw("DoStep")
             if inst.comp.version == 2:
-                steppers.append((inst, inst.fmu.fmi2DoStep, (inst.fmu.component,), (inst._t.fmi2True,)))
+                flags = None
             else:
                 fmi3 = inst._t
-                outs = tuple(fmi3.fmi3Boolean() for _ in range(3)) + (fmi3.fmi3Float64(),)
-                steppers.append((inst, inst.fmu.fmi3DoStep, (inst.fmu.component,),
-                                 (fmi3.fmi3Boolean(True),) + tuple(ctypes.byref(o) for o in outs)))
-                inst._terminate_flag = outs[1]
+                flags = tuple(fmi3.fmi3Boolean() for _ in range(3)) + (fmi3.fmi3Float64(),)
+            out.append((f, fname, inst.fmu.component, inst, flags))
+        return out
+
+    def loop(self, start, h, nsteps, progress):
+        cv, sig, actions = self.cv, self.sig, self.actions
+        nrec = self.nrec
+        rec = np.empty((nsteps + 1, len(sig)))
+        row = sig.nbytes
+        rec_at, sig_at = rec.ctypes.data, sig.ctypes.data
+        memmove, isfinite = ctypes.memmove, math.isfinite
+        whole = memoryview(sig)
+        holds = self.holds
+        steps2 = [(f, fname, comp, inst) for f, fname, comp, inst, fl in self._steppers() if fl is None]
+        steps3 = [(f, fname, comp, inst, fl[1], tuple(ctypes.byref(o) for o in fl))
+                  for f, fname, comp, inst, fl in self._steppers() if fl is not None]
         block_steps = [(c.step, self.block_in[c.name]) for c in self.blocks if c.step is not None]
 
         bar = None
@@ -822,23 +858,29 @@ class _Plan:
         try:
             for k in range(nsteps + 1):
                 t = start + k * h
-                self.t = t
                 for a in actions:
-                    a()
-                self._check_finite(t)
-                rec[k] = sig[record_idx]
-                if has_hold:
-                    sig[hold_dst] = sig[hold_src]
+                    a(t)
+                if not isfinite(sum(whole)):    # NaN and inf propagate through the sum
+                    self._check_finite(t)
+                memmove(rec_at + k * row, sig_at, row)
+                for d, s in holds:
+                    cv[d] = cv[s]
                 if k == nsteps:
                     break
-                for inst, do, pre, post in steppers:
-                    inst.call("doStep", do, *pre, t, h, *post, t=t)
-                    if inst.comp.version == 3 and inst._terminate_flag.value:
+                for f, fname, comp, inst in steps2:
+                    st = f(comp, t, h, 1)
+                    if st > 1:
+                        inst.fail(fname, st, t)
+                for f, fname, comp, inst, term, refs in steps3:
+                    st = f(comp, t, h, True, *refs)
+                    if st > 1:
+                        inst.fail(fname, st, t)
+                    if term.value:
                         raise FMUError(f"{inst.comp.name}: doStep at t = {t:.9g} asked to terminate "
                                        f"the simulation{inst._log_text()}")
                 for stepf, ins in block_steps:
                     try:
-                        stepf(t, h, {i: float(sig[s]) for i, s in ins})
+                        stepf(t, h, {i: cv[s] for i, s in ins})
                     except CosimError:
                         raise
                     except Exception as e:  # a user's block
@@ -852,8 +894,8 @@ class _Plan:
         dtype = [("time", np.float64)] + [(n, np.float64) for n in self.record_names]
         out = np.zeros(nsteps + 1, dtype=dtype)
         out["time"] = start + np.arange(nsteps + 1) * h
-        for j, n in enumerate(self.record_names):
-            out[n] = rec[:, j]
+        for n in self.record_names:
+            out[n] = rec[:, self.slot[n]]
         return out
 
     def close(self):
