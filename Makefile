@@ -6,7 +6,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test fmus fuzz clean references platform-tools
+.PHONY: demo test fmus fuzz clean references docs platform-tools
 
 # Debian packages for the binaries of other platforms and their tests: win64 (MinGW-w64
 # cross compiler, wine) and aarch64-linux (cross compiler and C library, qemu-user);
@@ -40,10 +40,16 @@ demo: $(STAMP) platform-tools
 fmus: $(STAMP) platform-tools
 	$(VENV)/bin/fingersim build
 
-# the test suite builds the FMUs it needs into fmu/ first
+# the test suite builds the FMUs it needs into fmu/ first; the API reference must build
+# without a warning
 test: $(STAMP) platform-tools
 	$(VENV)/bin/fingersim build
 	$(PY) -m pytest -q
+	$(VENV)/bin/sphinx-build -q -W -b html docs docs/_build/html
+
+# the API reference (Sphinx, numpydoc) into docs/_build/html
+docs: $(STAMP)
+	$(VENV)/bin/sphinx-build -q -W -b html docs docs/_build/html
 
 # a long campaign of the sanitized FMI call-sequence fuzzer (make test runs a short one);
 # FINGERSIM_FUZZ_SEED picks another reproducible campaign
@@ -58,4 +64,4 @@ references: $(STAMP)
 	$(PY) tests/make_references.py
 
 clean:
-	rm -rf fmu/fmi2 fmu/fmi3 results .pytest_cache
+	rm -rf fmu/fmi2 fmu/fmi3 results .pytest_cache docs/_build

@@ -35,7 +35,6 @@ Writes ``report.md``, ``metrics.json``, CSVs and PNG figures. Run with
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from pathlib import Path
@@ -52,6 +51,7 @@ from fingersim.fmurun import fmu_path
 from fingersim.models.finger_dynamics import JOINTS, build_dynamics, build_inverse_dynamics
 from fingersim.models.sources import noload_motion_law
 from fingersim.results import write_csv as _write_csv
+from fingersim.runner import StudyResult
 
 #: the test: men, reading B (Table 9 speeds)
 CYCLES = noload.CYCLES_MEN
@@ -703,17 +703,7 @@ def main(out_dir, fmu_dir="fmu", cycles=3, figures=True):
         _figures(out, design, runs, om_max, hasser)
         _ssp_figure(out, runs, ssp_rows)
     metrics["runtime_s"] = time.time() - t_start
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=_json_default))
-    (out / "report.md").write_text(_report(metrics))
-    return metrics
-
-
-def _json_default(o):
-    if isinstance(o, (np.bool_, np.integer, np.floating)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serializable: {type(o).__name__}")
+    return StudyResult(metrics, _report(metrics))
 
 
 # --------------------------------------------------------------------------- report
@@ -939,9 +929,3 @@ def _report(m):
           f"Runtime: {m['runtime_s']:.1f} s (FMU builds {m['runtime_build_fmus_s']:.1f} s; master runs "
           + ", ".join(f"{v:.2f}" for v in m["runtime_master_runs_s"].values()) + " s).", ""]
     return "\n".join(L)
-
-
-if __name__ == "__main__":
-    import sys
-    main(sys.argv[1] if len(sys.argv) > 1 else "results/exoskeleton_velocity_control",
-         sys.argv[2] if len(sys.argv) > 2 else "fmu")

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import json
 import time
 from pathlib import Path
 
@@ -30,6 +29,7 @@ from fingersim.fmurun import INTERFACES, fmu_path, run_fmu
 from fingersim.models.finger_dynamics import JOINTS
 from fingersim.results import write_csv as _write_csv
 from fingersim.results import write_rows as _write_rows
+from fingersim.runner import StudyResult
 
 #: samples per cycle of the inverse dynamics (uniform, end point excluded)
 SAMPLES = 4000
@@ -568,9 +568,7 @@ def main(out_dir, fmu_dir="fmu"):
     }
     _figures(out, res, fwd, pub)
     metrics["runtime_s"] = time.time() - t_start
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    (out / "report.md").write_text(_report(metrics, rows, cmp, fwd_log, population, pub))
-    return metrics
+    return StudyResult(metrics, _report(metrics, rows, cmp, fwd_log, population, pub))
 
 
 # ---------------------------------------------------------------------------------- report
@@ -835,9 +833,3 @@ def _report(m, rows, cmp, fwd_log, population, pub):
           "`table9_subjects.csv`, `comparison.csv` (the table above), `metrics.json`.", "",
           f"Runtime: {m['runtime_s']:.1f} s.", ""]
     return "\n".join(L)
-
-
-if __name__ == "__main__":
-    import sys
-    main(sys.argv[1] if len(sys.argv) > 1 else "results/finger_dynamics",
-         sys.argv[2] if len(sys.argv) > 2 else "fmu")

@@ -22,7 +22,6 @@ ratios, not the absolute numbers, are what carries over.
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -30,6 +29,7 @@ import numpy as np
 
 from fingersim.fmurun import fmu_path
 from fingersim.catalog import MODELS
+from fingersim.runner import StudyResult
 
 REPEATS = 5
 STEPS = 2000
@@ -102,7 +102,6 @@ def main(out_dir, fmu_dir="fmu"):
         r["ratio_fmu_to_casadi"] = r["fmu_cs_us"] / r["casadi_direct_us"]
         r["ratio_fmu_own_to_casadi"] = r["fmu_own_us"] / r["casadi_direct_us"]
         rows[name] = r
-    (out / "metrics.json").write_text(json.dumps(rows, indent=2))
     L = ["# Study fmu_benchmark", "", __doc__.split("\n", 1)[1].strip(), "",
          f"{STEPS} steps per run, median of {REPEATS} runs, FMI 3 Co-Simulation.", "",
          "| model | step (s) | FMU doStep + outputs (us) | fmpy call overhead (us) | FMU own cost (us) | "
@@ -117,10 +116,4 @@ def main(out_dir, fmu_dir="fmu"):
           "derivatives depend on them), so it does more work than one CasADi output "
           "evaluation; a ratio below 1 means the compiled step is cheaper than calling the "
           "model from Python even so.", ""]
-    (out / "report.md").write_text("\n".join(L))
-    return rows
-
-
-if __name__ == "__main__":
-    import sys
-    main(sys.argv[1] if len(sys.argv) > 1 else "results/fmu_benchmark")
+    return StudyResult(rows, "\n".join(L))

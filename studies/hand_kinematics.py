@@ -10,7 +10,6 @@ folder. Run with ``python studies/hand_kinematics.py [out_dir]``.
 from __future__ import annotations
 
 import itertools
-import json
 import math
 import time
 from pathlib import Path
@@ -20,6 +19,7 @@ import numpy as np
 from fingersim import anthropometry, hand
 from fingersim.fmurun import INTERFACES, fmu_path, run_fmu
 from fingersim.models import hand_kinematics as hk
+from fingersim.runner import StudyResult
 
 HANDS = {"M50": ("M", 50), "F50": ("F", 50)}
 #: grid points per joint of the workspace sampling (the coupled joint is not sampled)
@@ -341,9 +341,7 @@ def main(out_dir, fmu_dir="fmu"):
             fh.write(f"{g},{c}," + ",".join(f"{q[n]:.12g}" for n in hk.JOINT_NAMES) + ","
                      + ",".join(f"{t[d][i]:.12g}" for d in hk.DIGITS for i in range(3)) + "\n")
     _figures(out, ws_pts, params, postures)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    (out / "report.md").write_text(_report(metrics, info, params))
-    return metrics
+    return StudyResult(metrics, _report(metrics, info, params))
 
 
 def _report(m, info, params):
@@ -540,8 +538,3 @@ def _report(m, info, params):
           "`workspaces.csv` (every sampled fingertip, m), `grasp_postures.csv` (angles rad, tips m), "
           "`metrics.json`.", ""]
     return "\n".join(L)
-
-
-if __name__ == "__main__":
-    import sys
-    main(sys.argv[1] if len(sys.argv) > 1 else "results/hand_kinematics")

@@ -7,7 +7,6 @@ folder. Run with ``fingersim study linkage_kinematics``.
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -18,6 +17,7 @@ from fingersim.fmurun import INTERFACES, fmu_path, run_fmu
 from fingersim.models import linkage
 from fingersim.simulate import SimulationError, simulate
 from fingersim.results import write_csv as _write_csv
+from fingersim.runner import StudyResult
 
 STEP = 1e-3
 POINTS = ("X1", "Y1", "X2", "Y2", "X3", "Y3")
@@ -194,7 +194,6 @@ def main(out_dir, fmu_dir="fmu"):
     metrics["din_scaled"] = din
 
     _figures(out, ref, tables, scaled)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
 
     # ----------------------------------------------------------------- report
     L = ["# Study linkage_kinematics", "",
@@ -317,10 +316,4 @@ def main(out_dir, fmu_dir="fmu"):
           "## Data", "",
           "`casadi_model.csv` (every output at 1 ms, SI units), `din_man_p50.csv`, "
           "`din_woman_p50.csv`, `metrics.json`.", ""]
-    (out / "report.md").write_text("\n".join(L))
-    return metrics
-
-
-if __name__ == "__main__":
-    import sys
-    main(sys.argv[1] if len(sys.argv) > 1 else "results/linkage_kinematics")
+    return StudyResult(metrics, "\n".join(L))

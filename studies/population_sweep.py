@@ -24,7 +24,6 @@ Run with ``fingersim study population_sweep``.
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import sys
@@ -41,6 +40,7 @@ from fingersim.models import linkage
 from fingersim.models.finger_dynamics import JOINTS
 from fingersim.results import write_rows as _write_rows
 from fingersim.timing import faster_sentence, load_average, machine_load, speedup_sentences
+from fingersim.runner import StudyResult
 
 PERCENTILES = (5, 25, 50, 75, 95)
 SEXES = (("M", "men"), ("F", "women"))
@@ -542,9 +542,7 @@ def main(out_dir, fmu_dir="fmu", workers=None, *, percentiles=PERCENTILES, subje
     }
     _figures(out, hands, ref_link, dyn_m, hasser, percentiles)
     metrics["runtime_s"] = time.time() - t_start
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    (out / "report.md").write_text(_report(metrics, pub))
-    return metrics
+    return StudyResult(metrics, _report(metrics, pub))
 
 
 # ------------------------------------------------------------------------------- report
@@ -726,8 +724,3 @@ def _report(m, pub):
           "`linkage_hands.csv` (per hand), `linkage_tip_speed.csv` (V3 of every hand, 1 ms), `noload_cases.csv` "
           "(every case, both readings), `noload_distribution.csv`, `fmu_vs_casadi.csv`, `metrics.json`.", ""]
     return "\n".join(L)
-
-
-if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else "results/population_sweep",
-         sys.argv[2] if len(sys.argv) > 2 else "fmu")

@@ -20,10 +20,10 @@ and the metrics are :mod:`fingersim.grasp`; the controller design is
 same loop of one case is exported as SSP and run by fmpy.
 
 Writes ``report.md``, ``metrics.json``, ``cases.csv``, one CSV per run and
-PNG figures. Run with ``fingersim study prosthetic_grasp``.
+PNG figures (metrics.json and report.md through the runner). Run with
+``fingersim study prosthetic_grasp``.
 """
 
-import json
 import math
 from pathlib import Path
 
@@ -35,6 +35,7 @@ from fingersim.anthropometry import linkage_scale
 from fingersim.designs import PROSTHETIC_TS
 from fingersim.models import dcmotor, grasp_object, linkage
 from fingersim.results import write_csv, write_rows
+from fingersim.runner import StudyResult
 
 #: finger sizes: key -> (label, linkage scale)
 SIZES = {"M50": ("DIN 33402-2 man P50 (83 mm)", linkage_scale("M", 50)),
@@ -169,7 +170,12 @@ def _coupling_figure(out, halving_runs, ssp):
 
 
 # --------------------------------------------------------------------------- main
-def main(out_dir, fmu_dir="fmu"):
+def main(out_dir, fmu_dir="fmu") -> StudyResult:
+    """Run the grasp grid, the coupling checks and the SSP comparison into ``out_dir``.
+
+    The runner (:func:`fingersim.runner.run_study`) writes ``metrics.json``
+    and ``report.md`` from the returned :class:`~fingersim.runner.StudyResult`.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     design = gc.design_grasp()
@@ -223,9 +229,7 @@ def main(out_dir, fmu_dir="fmu"):
         "figures": files,
     }
     M = _jsonable(M)
-    (out / "metrics.json").write_text(json.dumps(M, indent=1))
-    (out / "report.md").write_text(_report(M))
-    return M
+    return StudyResult(metrics=M, report=_report(M), files=files + ["cases.csv", "prosthetic_grasp.ssp"])
 
 
 def _report(M):

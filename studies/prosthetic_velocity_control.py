@@ -28,14 +28,12 @@ Writes ``report.md``, ``metrics.json``, CSVs and PNG figures to the output
 folder. Run with ``fingersim study prosthetic_velocity_control``.
 """
 
-import json
 import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import casadi as ca
-import control as ct
 import numpy as np
 
 from fingersim import control as fc
@@ -47,6 +45,7 @@ from fingersim.export.fmu.builder import build_fmu
 from fingersim.fmurun import fmu_path
 from fingersim.models import dcmotor, linkage
 from fingersim.results import write_csv as _write_csv
+from fingersim.runner import StudyResult
 
 # ------------------------------------------------------------------ the numbers
 #: controller sample period, s (the designs' Ts)
@@ -413,13 +412,6 @@ def _design_for(designs, design, size):
     return designs["fixed"] if design == "fixed" else designs[f"scheduled_{size}"]
 
 
-def loop_gain(design, plant, schedule):
-    """Discrete loop gain at the plant input, ``L = -C_y(z) P(z)`` (negative-feedback convention)."""
-    Cy = design.controller_ss(schedule if design.scheduled else None)[0, 1]
-    P = plant.sample(design.Ts, method="zoh")
-    return -Cy * P
-
-
 def linear_analysis(designs, fingers):
     """Closed-loop pole radii, stability margins at the stroke ends, over every design and size."""
     grid = np.linspace(ALPHA_CONTACT, ALPHA_START, 25)
@@ -447,16 +439,13 @@ def linear_analysis(designs, fingers):
         for design in DESIGNS:
             d = _design_for(designs, design, size)
             for a in (ALPHA_CONTACT, ALPHA_START):
-                L = loop_gain(d, presets.prosthetic_plant(a, finger=fingers[size]), a)
-                gm, pm, _, wpc, wgc, _ = ct.stability_margins(L, returnall=False)
+                mg = d.margins(presets.prosthetic_plant(a, finger=fingers[size]), a)
                 T = np.arange(0, 0.5 + TS / 2, TS)
                 step = d.simulate(T, np.ones_like(T), presets.prosthetic_plant(a, finger=fingers[size]),
                                   schedule=a if d.scheduled else None).outputs[0]
                 margins.append({"size": size, "design": design, "alpha": a,
                                 "tip_speed_gain_mm_rad": presets.tip_speed_gain(a, fingers[size]) * 1e3,
-                                "gain_margin_dB": float(20 * np.log10(gm)) if np.isfinite(gm) else float("inf"),
-                                "phase_margin_deg": float(pm), "crossover_rad_s": float(wgc),
-                                "phase_crossover_rad_s": float(wpc),
+                                **mg,
                                 # area between 1 and the unit step response: the speed error per unit
                                 # slope of a reference ramp (s), i.e. the loop's lag behind a ramp
                                 "ramp_lag_ms": float(TS * np.sum(1.0 - step) * 1e3)})
@@ -523,8 +512,7 @@ def _figures(out, cases, designs, fingers, conv, profiles):
     for a, col in ((ALPHA_CONTACT, "C3"), (ALPHA_START, "C0")):
         for design in DESIGNS:
             d = _design_for(designs, design, "paper")
-            L = loop_gain(d, presets.prosthetic_plant(a, finger=fingers["paper"]), a)
-            resp = ct.frequency_response(L, w)
+            resp = d.frequency_response(w, presets.prosthetic_plant(a, finger=fingers["paper"]), a, loop="open")
             mag, ph = np.abs(resp.complex).ravel(), np.unwrap(np.angle(resp.complex).ravel())
             ax[0].semilogx(w, 20 * np.log10(mag), styles[design], color=col, label=f"{design}, alpha = {a:.3f} rad")
             ax[1].semilogx(w, np.degrees(ph), styles[design], color=col)
@@ -714,15 +702,11 @@ def main(out_dir, fmu_dir="fmu"):
                                   for size in SIZES},
     }
     metrics["runtime_s"] = time.time() - t_start
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=1))
-    _report(out, metrics, designs)
-    metrics["runtime_s"] = time.time() - t_start
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=1))
-    return metrics
+    return StudyResult(metrics, _report(metrics, designs))
 
 
 # ------------------------------------------------------------------ report
-def _report(out, M, designs):
+def _report(M, designs):
     g = M["tip_speed_gain_mm_rad"]
     P = M["profile"]
     L = ["# Study prosthetic_velocity_control", "",
@@ -918,10 +902,4 @@ def _report(out, M, designs):
           "`fig_bode_loop_gains.png`, `fig_step_responses.png`, `fig_tip_speed_gain.png`, "
           "`fig_cosim_convergence.png`", "",
           f"Runtime: {M['runtime_s']:.1f} s.", ""]
-    (out / "report.md").write_text("\n".join(L))
-
-
-if __name__ == "__main__":
-    import sys
-    main(sys.argv[1] if len(sys.argv) > 1 else "results/prosthetic_velocity_control",
-         sys.argv[2] if len(sys.argv) > 2 else "fmu")
+    return "\n".join(L)

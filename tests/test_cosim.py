@@ -16,6 +16,8 @@ import pytest
 
 from fingersim import cosim
 from fingersim.cosim import System
+from fingersim.models import linkage
+from fingersim.simulate import simulate
 
 from fmi_driver import Driver
 
@@ -68,7 +70,14 @@ def test_block_driven_fmu_equals_direct_run(version):
 
 
 # ----------------------------------------------------------------------------- (2) closed loop
-V0 = 0.04025644296          # V3 at alpha0 = 1.658 with omega = -0.4 (default geometry)
+
+
+def _initial_tip_speed():
+    """V3 at the linkage's start (alpha0, omega = -0.4 rad/s, default geometry), from the model."""
+    return float(simulate(linkage.build(), [0.0, 1e-3], {"omega": -0.4})["V3"][0])
+
+
+V0 = _initial_tip_speed()
 KP, KI, S0 = 5.0, 400.0, 0.4
 
 
@@ -111,7 +120,6 @@ def closed_loop_cosim(h, stop=0.4, version=2):
 
 def closed_loop_monolithic(h, stop=0.4):
     """The same plant (CasADi model, CVODES) and the same controller, one program, step h."""
-    from fingersim.models import linkage
     from fingersim.simulate import Simulator
 
     model = linkage.build()

@@ -7,7 +7,6 @@ co-simulation and compared with the Python controller.
 """
 
 import csv
-import importlib.util
 import json
 import math
 from pathlib import Path
@@ -18,28 +17,29 @@ import pytest
 from fingersim import control as fc
 from fingersim import designs as presets
 from fingersim import noload
+from fingersim.runner import load_study, run_study
+
+#: these tests run a whole study
+pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[1]
 JOINTS = ("mcp", "pip", "dip")
 CASES = ("feedback", "feedforward", "feedback_refstate", "feedforward_refstate")
 HASSER_N_MM = {"mcp": 4630.0, "pip": 2280.0, "dip": 775.0}
+#: the tracking claims (max RMS, max peak error in % of omega max per joint), written here
+CLAIMS = {"feedback": (40.0, 50.0), "feedforward": (25.0, 35.0), "feedback_refstate": (30.0, 40.0),
+          "feedforward_refstate": (3.0, 6.0)}
+#: feedforward_refstate removes at least this fraction of feedback's RMS error, every joint
+CLAIM_REDUCTION = 0.9
 FIGURES = ("fig_joint_rates.png", "fig_errors.png", "fig_torques.png", "fig_design.png", "fig_poles.png",
            "fig_ssp_vs_master.png")
 
 
-def _load_study():
-    spec = importlib.util.spec_from_file_location("study_exoskeleton_velocity_control",
-                                                  ROOT / "studies" / "exoskeleton_velocity_control.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 @pytest.fixture(scope="module")
 def study(fmu_dir, tmp_path_factory):
-    mod = _load_study()
-    out = tmp_path_factory.mktemp("exoskeleton_velocity_control")
-    returned = mod.main(out, fmu_dir=fmu_dir, cycles=1)
+    mod = load_study("exoskeleton_velocity_control")
+    out = tmp_path_factory.mktemp("results") / "exoskeleton_velocity_control"
+    returned = run_study("exoskeleton_velocity_control", out, fmu_dir=fmu_dir, cycles=1).metrics
     metrics = json.loads((out / "metrics.json").read_text())
     return mod, out, metrics, returned
 
@@ -84,7 +84,6 @@ def test_outputs_written(study):
     for key in ("closed_loop_poles_max_abs", "rms_tracking_error", "peak_command"):
         assert key in m
     assert set(m["rms_tracking_error"]) == set(CASES) and set(m["peak_command"]) == set(CASES)
-    assert returned["rms_tracking_error"] == m["rms_tracking_error"]
     assert m["test"]["cycles_run"] == 1 and m["test"]["reading"] == "B"
     report = (out / "report.md").read_text()
     assert "Hasser" in report and "SSP" in report and "| NO |" not in report
@@ -115,7 +114,8 @@ def test_claims_hold_in_the_metrics(study):
 def test_claims_recomputed_from_the_csvs(study):
     _, out, m, _ = study
     om = m["test"]["omega_max_rad_s"]
-    lim = m["claim_limits"]["per_case_pct"]
+    lim = {case: {"rms": r, "peak": p} for case, (r, p) in CLAIMS.items()}
+    assert m["claim_limits"]["per_case_pct"] == lim and m["claim_limits"]["reduction"] == CLAIM_REDUCTION
     rms = {}
     for case in CASES:
         ts = _csv(out / f"timeseries_{case}.csv")
@@ -133,7 +133,7 @@ def test_claims_recomputed_from_the_csvs(study):
             assert 1e3 * tau < HASSER_N_MM[j]
             assert tau <= presets.EXOSKELETON_TORQUE_LIMIT + 1e-12
     for j in JOINTS:
-        assert 1 - rms["feedforward_refstate", j] / rms["feedback", j] >= m["claim_limits"]["reduction"]
+        assert 1 - rms["feedforward_refstate", j] / rms["feedback", j] >= CLAIM_REDUCTION
         # the inverse-dynamics feedforward never makes the tracking worse
         assert rms["feedforward", j] < rms["feedback", j]
         assert rms["feedforward_refstate", j] < rms["feedback_refstate", j]

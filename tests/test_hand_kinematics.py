@@ -1,6 +1,5 @@
 """HandKinematics: MDH forward kinematics, constraints, inverse kinematics, FMU bounds, study."""
 
-import importlib.util
 import json
 import math
 from pathlib import Path
@@ -11,6 +10,7 @@ import pytest
 from fingersim import hand
 from fingersim.catalog import MODELS
 from fingersim.models import hand_kinematics as hk
+from fingersim.runner import run_study
 
 ROOT = Path(__file__).resolve().parents[1]
 RNG = np.random.default_rng(20130730)
@@ -239,11 +239,10 @@ def test_grasp_tables_read_as_printed():
 
 # ------------------------------------------------------------------ study
 
+@pytest.mark.slow
 def test_study_runs_and_is_consistent(fmu_dir, tmp_path):
-    spec = importlib.util.spec_from_file_location("study_hand_kinematics", ROOT / "studies" / "hand_kinematics.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    mod.main(tmp_path, fmu_dir=fmu_dir)
+    tmp_path = tmp_path / "hand_kinematics"
+    run_study("hand_kinematics", tmp_path, fmu_dir=fmu_dir)
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert (tmp_path / "report.md").is_file()
     assert list(tmp_path.glob("*.png")) and list(tmp_path.glob("*.csv"))

@@ -13,7 +13,6 @@ monolithic simulation, and the controller FMUs against the Python controller.
 """
 
 import csv
-import importlib.util
 import json
 import math
 from pathlib import Path
@@ -24,26 +23,35 @@ import pytest
 from fingersim import control as fc
 from fingersim import designs as presets
 from fingersim.models import linkage
+from fingersim.runner import load_study, run_study
+
+#: these tests run a whole study
+pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = [f"{d}_{s}" for s in ("paper", "M50", "F50") for d in ("fixed", "scheduled")]
+#: the claims of the study, written here (the study may not loosen them without this test failing)
+CLAIMS = {
+    "rms_error_approach_max_mm_s": 2.5,
+    "rms_error_contact_max_mm_s": 0.8,
+    "contact_speed_error_max_mm_s": 0.1,
+    "overshoot_max_pct": 1.0,
+    "settling_time_max_s": 0.20,
+    "peak_command_max_V": 1.0,
+}
 FIGURES = ("fig_time_responses.png", "fig_tracking_error.png", "fig_bode_loop_gains.png",
            "fig_step_responses.png", "fig_tip_speed_gain.png", "fig_cosim_convergence.png")
 
 
 @pytest.fixture(scope="module")
 def mod():
-    spec = importlib.util.spec_from_file_location("study_prosthetic_velocity_control",
-                                                  ROOT / "studies" / "prosthetic_velocity_control.py")
-    m = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(m)
-    return m
+    return load_study("prosthetic_velocity_control")
 
 
 @pytest.fixture(scope="module")
 def study(mod, fmu_dir, tmp_path_factory):
-    out = tmp_path_factory.mktemp("prosthetic_velocity_control")
-    returned = mod.main(out, fmu_dir=fmu_dir)
+    out = tmp_path_factory.mktemp("results") / "prosthetic_velocity_control"
+    returned = run_study("prosthetic_velocity_control", out, fmu_dir=fmu_dir).metrics
     metrics = json.loads((out / "metrics.json").read_text())
     return out, metrics, returned
 
@@ -104,13 +112,13 @@ def test_outputs_written(study):
         for v in (2, 3):
             assert (out / "fmu" / f"fmi{v}" / f"{name}.fmu").is_file()
     assert set(m["rms_tracking_error_mm_s"]) == set(CASES) and set(m["peak_command"]) == set(CASES)
-    assert returned["closed_loop_poles_max_abs"] == m["closed_loop_poles_max_abs"]
 
 
 def test_report_states_the_claims(study):
     out, m, _ = study
     text = (out / "report.md").read_text()
-    for k, bound in m["claims"].items():
+    assert m["claims"] == CLAIMS
+    for k, bound in CLAIMS.items():
         assert f"<= {bound}" in text, k
     assert "FAILS" not in text and "| NO |" not in text
     assert "| 40 mm/s" not in text and "**40 mm/s**" in text and "**15 mm/s**" in text
@@ -121,7 +129,7 @@ def test_claims_hold_in_metrics(study, case):
     _, m, _ = study
     c = m["cases"][case]
     for k, entry in c["claims"].items():
-        assert entry["bound"] == m["claims"][k]
+        assert entry["bound"] == CLAIMS[k]
         assert entry["ok"] and entry["value"] <= entry["bound"], (case, k, entry)
     assert m["all_claims_hold"]
     assert c["peak_command_V"] < 6.0
@@ -137,7 +145,7 @@ def _settling(t, y, final, t_from, t_to, band=0.02):
 @pytest.mark.parametrize("case", CASES)
 def test_claims_hold_recomputed_from_csv(study, case):
     out, m, _ = study
-    c, claims = m["cases"][case], m["claims"]
+    c, claims = m["cases"][case], CLAIMS
     d = _read_csv(out / f"case_{case}.csv")
     t, r, y, u, a = d["time_s"], d["reference_m_s"], d["V3_m_s"], d["command_V"], d["alpha_rad"]
     assert np.allclose(np.diff(t), 1e-3, rtol=0, atol=1e-12)

@@ -1,13 +1,12 @@
 """Study prosthetic_grasp: its claims asserted from its metrics against bounds written here (issue 8)."""
 
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from fingersim.runner import run_study
+
 #: the design goal of issue 8 (not read from the study)
 OVERSHOOT_MAX_PCT = 5.0
 STEADY_ERROR_MAX = {"grasp_sensor": 0.02, "grasp_sensorless": 0.10}      # fraction of the target
@@ -16,17 +15,9 @@ KEYS = {"target_force_N", "peak_contact_force_N", "force_overshoot_pct", "force_
 
 
 @pytest.fixture(scope="module")
-def mod():
-    spec = importlib.util.spec_from_file_location("study_prosthetic_grasp", ROOT / "studies" / "prosthetic_grasp.py")
-    m = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(m)
-    return m
-
-
-@pytest.fixture(scope="module")
-def study(mod, fmu_dir, tmp_path_factory):
-    out = tmp_path_factory.mktemp("prosthetic_grasp")
-    returned = mod.main(out, fmu_dir)
+def study(fmu_dir, tmp_path_factory):
+    out = tmp_path_factory.mktemp("prosthetic_grasp") / "run"
+    returned = run_study("prosthetic_grasp", out, fmu_dir=fmu_dir)
     return out, json.loads((out / "metrics.json").read_text()), returned
 
 
@@ -121,10 +112,14 @@ def test_ssp_run_agrees_with_the_master_within_the_derived_bound(study):
 
 def test_outputs_and_report(study):
     out, m, returned = study
-    for f in m["figures"] + ["report.md", "metrics.json", "cases.csv"]:
+    for f in returned.files + ["report.md", "metrics.json"]:
         assert (out / f).is_file() and (out / f).stat().st_size > 0, f
     assert len(m["figures"]) == 5
     text = (out / "report.md").read_text()
     for size, ok in m["design_goal_met"].items():
         assert (f"The design goal is met in every check for the {m['size_labels'][size]}" in text) == ok
-    assert returned["design"] == m["design"]
+        # the statement follows the checks, each of which has a bound of its own
+        checks = m["design_goal"][size]
+        assert ok == all(c["met"] for c in checks.values())
+    # no partial folder is left next to the results
+    assert not [p for p in out.parent.iterdir() if ".partial-" in p.name]

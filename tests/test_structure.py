@@ -51,6 +51,8 @@ def _imports(module, body_only=True):
         for s in stmts:
             if isinstance(s, (ast.Import, ast.ImportFrom)):
                 nodes.append(s)
+            elif isinstance(s, ast.If) and isinstance(s.test, ast.Name) and s.test.id == "TYPE_CHECKING":
+                continue                     # not executed: names for type checkers only
             elif isinstance(s, (ast.If, ast.Try)):
                 visit(s.body)
                 visit(s.orelse)

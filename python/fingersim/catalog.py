@@ -133,12 +133,22 @@ def build_all(only=None) -> dict:
     return {name: build(name) for name in (MODELS if only is None else only)}
 
 
+def _as_dict(models):
+    if models is None:
+        return build_all()
+    if isinstance(models, Model):
+        return {models.name: models}
+    if isinstance(models, dict):
+        return dict(models)
+    return {m.name: m for m in models}
+
+
 def modelica_files(models: dict | None = None) -> dict:
     """The files of the Modelica package: dict relative path -> text.
 
     ``models`` (dict name -> Model) defaults to every model of the catalog.
     """
-    models = build_all() if models is None else models
+    models = _as_dict(models)
     return package_files(models, examples(models), LAYOUT)
 
 
@@ -149,15 +159,22 @@ def write_modelica(out_dir, models: dict | None = None) -> list[Path]:
     ----------
     out_dir : str or path-like
         The folder that receives ``FingerSim/``.
-    models : dict, optional
-        Name -> Model (default: every model of the catalog).
+    models : dict, sequence of Model or Model, optional
+        Name -> Model, or models (default: every model of the catalog). The
+        catalog's models go to their sub-packages with the paper examples
+        that use them; other models go to ``FingerSim.Blocks``.
 
     Returns
     -------
     list of pathlib.Path
         The written files.
+
+    Examples
+    --------
+    >>> import fingersim
+    >>> written = fingersim.write_modelica("modelica", [fingersim.build("DCMotor")])  # doctest: +SKIP
     """
-    models = build_all() if models is None else models
+    models = _as_dict(models)
     return write_package(Path(out_dir), models, examples(models), LAYOUT)
 
 

@@ -3,28 +3,20 @@
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import sys
 import time
 from pathlib import Path
 
 from fmpy.validation import validate_fmu
 
-from . import catalog
+from . import catalog, runner
 from .errors import FingersimError, UserError
 from .export.fmu.builder import PLATFORMS, build_fmu
 from .export.fmu.docs import interface_markdown
 
-__all__ = ["main", "UserError", "STUDIES", "repo_root"]
+__all__ = ["main", "UserError", "STUDIES"]
 
-STUDIES = ("linkage_kinematics", "finger_dynamics", "hand_kinematics", "prosthetic_velocity_control",
-           "prosthetic_grasp",
-           "exoskeleton_velocity_control", "population_sweep", "fmu_benchmark")
-
-
-def repo_root():
-    """The source tree (fingersim is installed editable from it)."""
-    return Path(__file__).resolve().parents[2]
+STUDIES = runner.STUDIES
 
 
 def _one_line(e):
@@ -97,25 +89,15 @@ def cmd_validate(args):
     return 1 if bad else 0
 
 
-def _load_study(name):
-    path = repo_root() / "studies" / f"{name}.py"
-    if name not in STUDIES or not path.is_file():
-        raise UserError(f"unknown study {name!r}; known: {', '.join(STUDIES)}, all")
-    spec = importlib.util.spec_from_file_location(f"fingersim_study_{name}", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod   # dataclasses and pickling look the module up by name
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def cmd_study(args):
     names = list(STUDIES) if args.name == "all" else [args.name]
-    mods = [_load_study(n) for n in names]   # check every name before running any
-    for name, mod in zip(names, mods):
-        out = Path(args.results) / name
+    for n in names:   # check every name before running any
+        runner.load_study(n)
+    for name in names:
+        out = Path(args.out) / name
         t0 = time.time()
         _progress(f"study {name} ...")
-        mod.main(out, fmu_dir=Path(args.fmu_dir))
+        runner.run_study(name, out, fmu_dir=Path(args.fmu_dir))
         _progress(f"study {name}: wrote {out}/report.md ({time.time() - t0:.1f} s)")
     return 0
 
@@ -127,12 +109,14 @@ def cmd_modelica(args):
 
 
 def cmd_all(args):
-    cmd_build(argparse.Namespace(model=None, fmi=[2, 3], out=args.fmu_dir, platforms=None))
-    cmd_modelica(argparse.Namespace(out=args.modelica_out))
-    rc = cmd_validate(argparse.Namespace(dir=args.fmu_dir))
+    out = Path(args.out)
+    fmu_dir = out / "fmu"
+    cmd_build(argparse.Namespace(model=None, fmi=[2, 3], out=fmu_dir, platforms=None))
+    cmd_modelica(argparse.Namespace(out=out / "modelica"))
+    rc = cmd_validate(argparse.Namespace(dir=fmu_dir))
     if rc:
         raise UserError("FMU validation reported problems (see above)")
-    return cmd_study(argparse.Namespace(name="all", results=args.results, fmu_dir=args.fmu_dir))
+    return cmd_study(argparse.Namespace(name="all", out=out / "results", fmu_dir=fmu_dir))
 
 
 def parser():
@@ -152,13 +136,13 @@ def parser():
     v.add_argument("--dir", default="fmu")
     s = sub.add_parser("study", help="run a study (or all) into results/NAME/")
     s.add_argument("name", help=f"one of {', '.join(STUDIES)}, all")
-    s.add_argument("--results", default="results")
+    s.add_argument("--out", "--results", dest="out", default="results",
+                   help="folder of the results folders (default results)")
     s.add_argument("--fmu-dir", default="fmu")
     a = sub.add_parser("all", help="build the FMUs, regenerate the Modelica package, validate, "
                                    "run every study (what `make demo` runs)")
-    a.add_argument("--results", default="results")
-    a.add_argument("--fmu-dir", default="fmu")
-    a.add_argument("--modelica-out", default="modelica", help="folder that receives FingerSim/")
+    a.add_argument("--out", default=".", help="folder that receives fmu/, modelica/ and results/ "
+                                               "(default the current directory)")
     return p
 
 

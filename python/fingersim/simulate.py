@@ -191,6 +191,32 @@ class Simulator:
         return out
 
 
-def simulate(model, times, inputs=None, parameters=None, **kw):
-    """Shorthand for ``Simulator(model, parameters, **kw).run(times, inputs)``."""
+def simulate(model, times, inputs=None, parameters=None, **kw) -> np.ndarray:
+    """Simulate a model definition directly with CasADi (the reference of every export).
+
+    Shorthand for ``Simulator(model, parameters, **kw).run(times, inputs)``.
+
+    Parameters
+    ----------
+    model : Model
+    times : array_like
+        Increasing output times; the first is the start time.
+    inputs : dict or callable, optional
+        ``{name: value or callable(t)}`` or ``callable(t) -> dict``; sampled
+        at each grid point and held until the next one.
+    parameters : dict, optional
+        Parameter values overriding the defaults (SI).
+    **kw
+        ``rtol``, ``atol`` of CVODES.
+
+    Returns
+    -------
+    numpy.ndarray
+        Structured array with ``time``, every state and every output.
+
+    Raises
+    ------
+    SimulationError
+        No Newton convergence or an integrator failure.
+    """
     return Simulator(model, parameters, **kw).run(times, inputs)

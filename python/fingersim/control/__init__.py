@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import importlib
 
-from .controller import velocity_controller_model
+from .controller import controller_model, velocity_controller_model
 from .design import FORMAT, FORMAT_VERSION, DesignPoint, Schedule, VelocityDesign, closed_loop, load
 from .exceptions import ControlError, DesignError, DesignFileError, LinearizationError, PlantMismatchError
 from .linearize import Linearizer, fmu_linearize, linearize, max_relative_difference, trim
@@ -51,7 +51,7 @@ __all__ = [
     "ControlError", "LinearizationError", "DesignError", "PlantMismatchError", "DesignFileError",
     "Linearizer", "linearize", "trim", "fmu_linearize", "max_relative_difference",
     "DesignPoint", "Schedule", "VelocityDesign", "design_lqr", "design_place", "gain_schedule",
-    "closed_loop", "load", "velocity_controller_model", "FORMAT", "FORMAT_VERSION", "ControllerRuntime",
+    "closed_loop", "load", "velocity_controller_model", "controller_model", "FORMAT", "FORMAT_VERSION", "ControllerRuntime",
     "reference_state_gain",
 ]
 

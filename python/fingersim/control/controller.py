@@ -95,21 +95,27 @@ depends directly on the references. Fixed designs only.
 
 from __future__ import annotations
 
+import math
+import re
 
 import casadi as ca
+import control
+import numpy as np
 
 from ..model import Model
-from .design import _dm
+from .design import VelocityDesign, _dm
+from .exceptions import DesignError
 from .runtime import reference_state_gain
 
-__all__ = ["velocity_controller_model"]
+__all__ = ["velocity_controller_model", "controller_model"]
 
 
-def velocity_controller_model(design, name="VelocityController", feedforward=False, reference_state=False):
+def velocity_controller_model(design: VelocityDesign, name: str = "VelocityController",
+                              feedforward: bool = False, reference_state: bool = False) -> Model:
     """The design as a model definition (for the FMU and Modelica exporters).
 
-    Interface
-    ---------
+    The interface of the model:
+
     inputs
         ``reference`` and ``measurement`` (SISO; ``reference_<y>`` and
         ``measurement_<y>`` per measured velocity y otherwise), in the
@@ -261,3 +267,157 @@ def _controller_state_description(n):
     return f"integral of the error of {n[3:]} (reference - measurement)"
 
 
+# ============================================== any discrete state-space controller
+def _identifier(label, prefix, k):
+    """A Modelica/FMI-safe name from a python-control signal label (``u[0]`` -> ``u0``)."""
+    s = re.sub(r"\W", "", str(label))
+    if not s or not (s[0].isalpha() or s[0] == "_"):
+        s = f"{prefix}{k}"
+    return s
+
+
+def _per_signal(value, names, what):
+    """None, one number for all, or one per name (None entries allowed) -> list."""
+    if value is None:
+        return [None] * len(names)
+    if np.ndim(value) == 0:
+        return [float(value)] * len(names)
+    vals = list(value)
+    if len(vals) != len(names):
+        raise DesignError(f"{what} needs {len(names)} values (one per output), not {len(vals)}")
+    return [None if v is None else float(v) for v in vals]
+
+
+def controller_model(sys: control.StateSpace, name: str = "Controller", *, sample_period: float | None = None,
+                     inputs: list[str] | None = None, outputs: list[str] | None = None,
+                     states: list[str] | None = None, units: dict | None = None,
+                     output_min=None, output_max=None, x0=None, description: str | None = None,
+                     documentation: str = "") -> Model:
+    """Any discrete-time linear state-space controller as a model definition.
+
+    The model samples every ``sample_period`` seconds from the start time:
+
+    .. code-block:: text
+
+        x(k+1) = A x(k) + B u(k)
+        y(k)   = clip(C x(k) + D u(k), output_min, output_max)
+
+    with the inputs ``u`` held between samples (the FMU's and Modelica
+    block's semantics of discrete states, see
+    :mod:`fingersim.export.modelica.blocks`). It exports like any model
+    (:func:`fingersim.build_fmu`, Co-Simulation only; :func:`fingersim.write_modelica`).
+    A design of :mod:`fingersim.control` with its anti-windup is exported by
+    :func:`velocity_controller_model`; this function takes a controller from any
+    method (python-control, another tool, hand-tuned).
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Discrete-time (``sys.dt`` > 0, or ``True`` with ``sample_period`` given).
+    name : str
+        The model (and FMU) name: an identifier.
+    sample_period : float, optional
+        Sample period in s (default ``sys.dt``); must equal ``sys.dt`` if both are numbers.
+    inputs, outputs, states : list of str, optional
+        Signal names (default: the system's labels, with characters that are
+        not allowed in identifiers dropped: ``u[0]`` becomes ``u0``).
+    units : dict, optional
+        Signal name -> unit (fingersim unit strings such as ``'m/s'``, ``'V'``; default ``'1'``).
+    output_min, output_max : float or sequence, optional
+        Saturation of the outputs (one number for all or one per output; None: no limit).
+        Each finite limit becomes a parameter ``<output>_min`` / ``<output>_max``.
+    x0 : sequence of float, optional
+        Initial controller state (default zeros).
+    description, documentation : str, optional
+
+    Returns
+    -------
+    Model
+        Inputs ``inputs``, discrete states ``states``, outputs ``outputs``.
+
+    Raises
+    ------
+    DesignError
+        Continuous-time system, missing or inconsistent sample period, wrong
+        number of names or limits, or min > max.
+
+    Examples
+    --------
+    >>> import control
+    >>> pi = control.c2d(control.tf2ss(control.tf([2.0, 10.0], [1.0, 0.0])), 0.01)
+    >>> m = controller_model(pi, "PIController", inputs=["error"], outputs=["command"],
+    ...                      units={"error": "m/s", "command": "V"}, output_min=-6, output_max=6)
+    >>> [v.name for v in m.inputs], [v.name for v in m.outputs], m.sample_period
+    (['error'], ['command'], 0.01)
+    """
+    if not isinstance(sys, control.StateSpace):
+        raise DesignError(f"controller_model needs a control.StateSpace, not {type(sys).__name__} "
+                          "(convert a transfer function with control.tf2ss)")
+    dt = sys.dt
+    if dt is None or dt is False or (dt is not True and float(dt) == 0.0):
+        raise DesignError("controller_model needs a discrete-time system (sys.dt > 0): discretise it "
+                          "first, e.g. control.c2d(sys, Ts)")
+    if sample_period is None:
+        if dt is True:
+            raise DesignError("the system's sample period is unspecified (dt=True): give sample_period")
+        sample_period = float(dt)
+    sample_period = float(sample_period)
+    if not (math.isfinite(sample_period) and sample_period > 0):
+        raise DesignError(f"the sample period must be positive, not {sample_period}")
+    if dt is not True and not math.isclose(float(dt), sample_period, rel_tol=1e-12):
+        raise DesignError(f"sample_period {sample_period:g} s differs from the system's dt {float(dt):g} s")
+    A, B, C, D = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (sys.A, sys.B, sys.C, sys.D))
+    nx, nu, ny = sys.nstates, sys.ninputs, sys.noutputs
+
+    def names(given, labels, prefix, n, what):
+        out = list(given) if given is not None else [_identifier(s, prefix, k) for k, s in enumerate(labels)]
+        if len(out) != n:
+            raise DesignError(f"{what} needs {n} names, not {len(out)}")
+        return out
+    u_names = names(inputs, sys.input_labels, "u", nu, "inputs")
+    y_names = names(outputs, sys.output_labels, "y", ny, "outputs")
+    x_names = names(states, sys.state_labels, "x", nx, "states")
+    if len(set(u_names + y_names + x_names)) != nu + ny + nx:
+        raise DesignError(f"signal names must be distinct: {u_names + y_names + x_names}")
+    units = dict(units or {})
+    lo = _per_signal(output_min, y_names, "output_min")
+    hi = _per_signal(output_max, y_names, "output_max")
+    start = np.zeros(nx) if x0 is None else np.asarray(x0, dtype=float).ravel()
+    if start.shape != (nx,):
+        raise DesignError(f"x0 needs {nx} values, not {start.size}")
+    desc = description or f"Discrete linear state-space controller, Ts = {sample_period:g} s"
+    doc = documentation or (
+        f"Discrete-time linear controller ({nx} states, {nu} inputs, {ny} outputs) sampled every "
+        f"{sample_period:g} s: x(k+1) = A x(k) + B u(k), y(k) = C x(k) + D u(k)"
+        + (", saturated" if any(v is not None for v in lo + hi) else "") + ". Generated by "
+        "fingersim.control.controller_model from a python-control StateSpace.")
+    m = Model(name, desc, start_time=0.0, stop_time=max(1.0, 100 * sample_period), step_size=sample_period,
+              documentation=doc)
+    m.sample_period = sample_period
+    limits = []
+    for yn, a, b in zip(y_names, lo, hi):
+        if a is not None and b is not None and a > b:
+            raise DesignError(f"output {yn}: output_min {a:g} > output_max {b:g}")
+        un = units.get(yn, "1")
+        pa = None if a is None else m.add_parameter(f"{yn}_min", a, un, f"lower limit of {yn}")
+        pb = None if b is None else m.add_parameter(f"{yn}_max", b, un, f"upper limit of {yn}")
+        if pa is not None and pb is not None:
+            m.add_assertion(pa <= pb, f"{yn}_min must not exceed {yn}_max")
+        limits.append((pa, pb))
+    u = ca.vertcat(*[m.add_input(n, 0.0, units.get(n, "1"), f"controller input {n}") for n in u_names])
+    x = ca.vertcat(*[m.add_discrete_state(n, float(s0), units.get(n, "1"), f"controller state {n}")
+                     for n, s0 in zip(x_names, start)])
+    if nx:
+        nxt = ca.mtimes(_dm(A), x) + (ca.mtimes(_dm(B), u) if nu else 0)
+        for i, n in enumerate(x_names):
+            m.set_update(n, nxt[i])
+    yv = (ca.mtimes(_dm(C), x) if nx else ca.DM.zeros(ny, 1)) + (ca.mtimes(_dm(D), u) if nu else 0)
+    for i, (n, (pa, pb)) in enumerate(zip(y_names, limits)):
+        e = yv[i]
+        if pa is not None:
+            e = ca.fmax(e, pa)
+        if pb is not None:
+            e = ca.fmin(e, pb)
+        m.add_output(n, e, units.get(n, "1"), f"controller output {n}"
+                     + (" (saturated)" if pa is not None or pb is not None else ""))
+    return m.validate()

@@ -246,6 +246,79 @@ class VelocityDesign:
         """See :func:`closed_loop`."""
         return closed_loop(self, plant_ss, schedule)
 
+    # --------------------------------------------------- loop analysis
+    def discrete_plant(self, plant_ss=None, schedule=None) -> control.StateSpace:
+        """The plant at the design's sample period (ZOH if ``plant_ss`` is continuous).
+
+        Default: the design's own discrete plant (at the point nearest to ``schedule``).
+        """
+        if plant_ss is None:
+            pt = self.point(schedule)
+            return control.StateSpace(pt.Ad, pt.Bd, pt.Cd, pt.Dd, self.Ts, inputs=list(self.plant_inputs),
+                                      outputs=list(self.plant_outputs), states=list(self.plant_states),
+                                      name=self.plant)
+        if plant_ss.isctime():
+            return plant_ss.sample(self.Ts, method="zoh")
+        if not math.isclose(float(plant_ss.dt), self.Ts, rel_tol=1e-12):
+            raise DesignError(f"the plant samples every {plant_ss.dt} s, the design every {self.Ts} s")
+        return plant_ss
+
+    def loop_gain(self, plant_ss=None, schedule=None) -> control.StateSpace:
+        """The discrete loop gain broken at the plant input, ``L(z) = -C_y(z) P(z)``.
+
+        ``C_y`` is the controller from the measurements to the commands (the
+        references set to zero), ``P`` the plant (see :meth:`discrete_plant`);
+        with the negative-feedback convention the loop is ``u = -L u``, so
+        :func:`control.stability_margins` of ``L`` gives the margins.
+        """
+        ny = self.n_measurements
+        ctrl = self.controller_ss(schedule if self.scheduled else None)
+        Cy = ctrl[:, ny:]
+        return -Cy * self.discrete_plant(plant_ss, schedule)
+
+    def margins(self, plant_ss=None, schedule=None) -> dict:
+        """Gain and phase margins of the loop broken at the plant input (single-input plants).
+
+        Returns
+        -------
+        dict
+            ``gain_margin_dB`` (inf if the phase never crosses -180 deg),
+            ``phase_margin_deg``, ``crossover_rad_s`` (gain crossover) and
+            ``phase_crossover_rad_s``, from :func:`control.stability_margins`
+            of :meth:`loop_gain`.
+        """
+        if self.n_commands != 1 or self.n_measurements != 1:
+            raise DesignError("margins are defined for one command and one measurement; use loop_gain() "
+                              "and python-control's MIMO tools otherwise")
+        gm, pm, _, wpc, wgc, _ = control.stability_margins(self.loop_gain(plant_ss, schedule), returnall=False)
+        return {"gain_margin_dB": float(20 * np.log10(gm)) if np.isfinite(gm) else float("inf"),
+                "phase_margin_deg": float(pm), "crossover_rad_s": float(wgc),
+                "phase_crossover_rad_s": float(wpc)}
+
+    def frequency_response(self, omega, plant_ss=None, schedule=None, loop="closed"):
+        """Frequency response of the loop (``loop='open'``: :meth:`loop_gain`) or of the
+        closed loop (``'closed'``: :meth:`closed_loop`, references to plant outputs and commands).
+
+        Parameters
+        ----------
+        omega : array_like
+            Frequencies in rad/s (below the Nyquist frequency pi / Ts).
+        plant_ss, schedule : optional
+            As in :meth:`closed_loop`.
+        loop : {'closed', 'open'}
+
+        Returns
+        -------
+        control.FrequencyResponseData
+        """
+        if loop == "open":
+            sys = self.loop_gain(plant_ss, schedule)
+        elif loop == "closed":
+            sys = self.closed_loop(plant_ss, schedule)
+        else:
+            raise DesignError(f"loop must be 'open' or 'closed', not {loop!r}")
+        return control.frequency_response(sys, np.asarray(omega, dtype=float))
+
     def simulate(self, T, reference, plant_ss=None, schedule=None, X0=0.0):
         """Linear closed-loop response by :func:`control.forced_response`.
 

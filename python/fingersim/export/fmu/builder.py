@@ -21,6 +21,7 @@ from pathlib import Path
 
 import fmpy
 
+from ...model import Model
 from .docs import fmu_documentation
 from .kernels import generate_c
 from .symbolic import symbolic_system
@@ -155,13 +156,32 @@ def _platforms(names):
     return [PLATFORMS[n] for n in names]
 
 
-def build_fmu(model, fmi_version, fmu_path, platforms=("linux64",)):
-    """Build ``fmu_path`` for FMI ``fmi_version`` (2 or 3) from ``model``.
+def build_fmu(model: Model, fmi_version: int, fmu_path, platforms=("linux64",)) -> Path:
+    """Build an FMU (Model Exchange and Co-Simulation, binaries plus C sources).
 
-    ``platforms`` names the binaries to compile (keys of :data:`PLATFORMS`);
-    their compilers must be installed; a platform that the FMI version does
-    not define (aarch64-linux in FMI 2) is left out. The compilers run side
-    by side. Returns the path of the written FMU.
+    Parameters
+    ----------
+    model : Model
+        The model definition (e.g. ``fingersim.build("DCMotor")``).
+    fmi_version : int
+        2 or 3.
+    fmu_path : str or path-like
+        The ``.fmu`` file to write (folders are created; written atomically).
+    platforms : sequence of str
+        The binaries to compile (keys of :data:`PLATFORMS`, e.g. ``"linux64"``,
+        ``"win64"``, ``"aarch64-linux"``); their compilers must be installed.
+        A platform that the FMI version does not define (aarch64-linux in
+        FMI 2) is left out. The compilers run side by side.
+
+    Returns
+    -------
+    pathlib.Path
+        The written FMU.
+
+    Raises
+    ------
+    BuildError
+        A compiler failed (the message carries its log).
     """
     if fmi_version not in (2, 3):
         raise ValueError(f"fmi_version must be 2 or 3, not {fmi_version!r}")
