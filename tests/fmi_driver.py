@@ -89,6 +89,10 @@ class Driver:
             return self.fmu.doStep(t, h)
         return self.fmu.doStep(t, h)
 
+    def reset(self):
+        """fmiReset: back to the instantiated state (the way out of the error state)."""
+        self.fmu.reset()
+
     def free(self):
         try:
             self.fmu.terminate()
@@ -123,6 +127,20 @@ class Driver:
 
     def deserialize(self, data):
         return self.fmu.deserializeFMUState(data)
+
+
+def error_state_name(version):
+    """The state a call returning Error leaves an instance in: FMI 2 "error",
+    FMI 3 Terminated (FMI 3.0, super state FMU State Setable)."""
+    return "error" if version == 2 else "terminated"
+
+
+def assert_refused_in_error_state(d):
+    """After an Error, a doStep (or, for Model Exchange, SetTime) is refused
+    with a message naming the error state."""
+    call = (lambda: d.step(0.0, 1e-3)) if d.kind == "CS" else (lambda: d.fmu.setTime(0.0))
+    assert status_of(call) == ERROR
+    assert f"called in state {error_state_name(d.version)}" in d.last_message(), d.last_message()
 
 
 def status_of(call):

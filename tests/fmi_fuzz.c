@@ -10,13 +10,24 @@
  *   fmi_fuzz threads                 8 instances in threads, bit-identical to one
  *
  * The oracle is the FMI state machine as the standard states it (written
- * here independently of the runtime's masks): a call in a state where the
- * standard does not allow it must return Error, with a logged message; no
- * call returns Fatal; a getter that returns OK or Warning returns finite
- * values; the instance stays usable after every Error (the runtime promises
- * that a rejected call changes nothing). Each failure prints the seed of its
- * sequence; exit status 1 if any failed. Only the model table (FM_MODEL: the
- * token, the variables, the sizes) is read from the FMU's generated code.
+ * here independently of the runtime's masks):
+ *  - a call in a state where the standard does not allow it returns Error;
+ *  - a call that returns Error takes the instance into FMI 2's state "error"
+ *    (FMI 2.0.4, 2.1.3: only SetFMUstate, Reset, FreeInstance continue; the
+ *    getters for debugging) or FMI 3's Terminated (FMI 3.0, 2.3.1), so every
+ *    later call the standard does not allow there must be refused too;
+ *  - return codes and messages agree: a call returning Warning, Discard or
+ *    Error logs a message of that status, no call logs a message worse than
+ *    the status it returns; FMI 3 with loggingOn = false never calls the
+ *    logger, FMI 2 with loggingOn = false never sends the call trace;
+ *  - no call returns Fatal; a getter that returns OK or Warning returns
+ *    finite values;
+ *  - state invariants: SetFMUstate gives back bit for bit the values read
+ *    when the state was taken; an FMI 3 doStep returning OK reports
+ *    lastSuccessfulTime = currentCommunicationPoint + communicationStepSize.
+ * Each failure prints the seed of its sequence; exit status 1 if any failed.
+ * Only the model table (FM_MODEL: the token, the variables, the sizes) is
+ * read from the FMU's generated code.
  */
 #define _POSIX_C_SOURCE 200809L
 #include <math.h>
@@ -36,12 +47,20 @@
 
 /* ---- abstract states (one bit each) ------------------------------------ */
 enum { S_INST = 1, S_INIT = 2, S_EVENT = 4, S_CONT = 8, S_STEP = 16, S_FAILED = 32, S_TERM = 64,
-       S_ALL = 127 };
+       S_ERR = 128, S_ALL = 255 };
+/* the state a call returning Error leaves the instance in */
+#if FMI_VERSION == 2
+#define S_AFTER_ERROR S_ERR
+#else
+#define S_AFTER_ERROR S_TERM
+#endif
+#define MAXVARS 512
 
 static const fm_model *M = &FM_MODEL;
 
 /* what the campaign reached (printed, so that a run that exercises nothing shows) */
-static struct { long calls, steps_ok, steps_discarded, init_ok, restored, blobs_rejected; } stats;
+static struct { long calls, steps_ok, steps_discarded, init_ok, restored, blobs_rejected, errors, recovered,
+                  compared; } stats;
 
 /* ---- random numbers (xorshift64*) --------------------------------------- */
 typedef struct { uint64_t s; } rng_t;
@@ -66,25 +85,30 @@ static double value(rng_t *r, const fm_variable *v) {
 
 /* ---- logging ------------------------------------------------------------ */
 typedef struct {
-    int n_msgs, n_errors;
+    int n_msgs, n_errors, n_trace;
     int last_status;
+    int worst;         /* worst status logged since the last reset (-1: none) */
 } logbook;
 
 #if FMI_VERSION == 2
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
                    fmi2String message, ...) {
     logbook *L = (logbook *)env;
-    (void)name; (void)category; (void)message;
+    (void)name; (void)message;
     L->n_msgs++;
     L->last_status = status;
+    if ((int)status > L->worst) L->worst = (int)status;
+    if (category && strcmp(category, "logCalls") == 0) L->n_trace++;
     if (status >= fmi2Error) L->n_errors++;
 }
 #else
 static void logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category, fmi3String message) {
     logbook *L = (logbook *)env;
-    (void)category; (void)message;
+    (void)message;
     L->n_msgs++;
     L->last_status = status;
+    if ((int)status > L->worst) L->worst = (int)status;
+    if (category && strcmp(category, "logCalls") == 0) L->n_trace++;
     if (status >= fmi3Error) L->n_errors++;
 }
 #endif
@@ -93,12 +117,15 @@ static void logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3String ca
 typedef struct {
     void *c;
     int cs;            /* 1: Co-Simulation, 0: Model Exchange */
+    int logging_on;    /* loggingOn given at instantiation */
     int st;            /* abstract state */
     double t;          /* the FMU's time as the harness believes it (CS) */
     logbook log;
     void *fmu_states[4];
     int slot_st[4];    /* abstract state and time when each FMU state was taken */
     double slot_t[4];
+    double slot_v[4][MAXVARS];   /* every variable read right after the state was taken */
+    int slot_has_v[4];
     unsigned char *blob;
     size_t blob_size;
     int failures;
@@ -113,23 +140,38 @@ typedef struct {
     fprintf(stderr, __VA_ARGS__); fputc('\n', stderr); (I)->failures++; } while (0)
 
 
-/* Check the status of a call made in abstract state I->st. allowed: the
- * states where the standard allows it. Returns 1 if the call succeeded
- * (OK/Warning, or Discard), 0 otherwise. */
-static int check(inst_t *I, const char *what, int allowed, int status, int n_err_before) {
+/* Are status messages delivered? FMI 3: only with loggingOn; FMI 2: always
+ * (loggingOn switches the debug trace only). */
+static int messages_on(const inst_t *I) {
+#if FMI_VERSION == 2
+    (void)I;
+    return 1;
+#else
+    return I->logging_on;
+#endif
+}
+
+/* Check the status of a call made in abstract state I->st (the log's worst
+ * status was reset before the call) and move the abstract state to the
+ * error state on Error. allowed: the states where the standard allows it.
+ * Returns 1 if the call succeeded (OK/Warning, or Discard), 0 otherwise. */
+static int check(inst_t *I, const char *what, int allowed, int status) {
     if (status == 4) FAIL(I, "%s returned Fatal", what);
     if (!(allowed & I->st) && status < 3)
         FAIL(I, "%s returned %d in state %d, where the standard does not allow it", what, status, I->st);
-    if (status >= 3 && I->log.n_errors == n_err_before)
-        FAIL(I, "%s returned %d without logging a message", what, status);
+    if (messages_on(I) && status >= 1 && status <= 3 && I->log.worst != status)
+        FAIL(I, "%s returned %d, but the worst message it logged has status %d", what, status, I->log.worst);
+    if (I->log.worst > status && status <= 3)
+        FAIL(I, "%s logged a message of status %d but returned %d", what, I->log.worst, status);
+    if (status == 3) { I->st = S_AFTER_ERROR; stats.errors++; }
     return status <= 2;
 }
 
 #define CALL(I, what, allowed, expr) \
-    (n_err = (I)->log.n_errors, check((I), (what), (allowed), (int)(expr), n_err))
+    ((I)->log.worst = -1, check((I), (what), (allowed), (int)(expr)))
 /* the same, keeping the status in st */
 #define CALLST(I, what, allowed, st, expr) \
-    (n_err = (I)->log.n_errors, (st) = (int)(expr), check((I), (what), (allowed), (st), n_err))
+    ((I)->log.worst = -1, (st) = (int)(expr), check((I), (what), (allowed), (st)))
 
 static unsigned int random_vr(rng_t *r) {
     if (ri(r, 12) == 0) return (unsigned int)(M->vars[M->nvars - 1].vr + 1 + (unsigned)ri(r, 5));
@@ -150,7 +192,9 @@ static void check_finite(inst_t *I, const char *what, const double *v, size_t n)
 
 static void instantiate(inst_t *I, int cs, int logging_on) {
     I->cs = cs;
+    I->logging_on = logging_on;
     memset(&I->log, 0, sizeof I->log);
+    I->log.worst = -1;
 #if FMI_VERSION == 2
     I->cb.logger = logger;
     I->cb.allocateMemory = calloc;
@@ -184,20 +228,43 @@ static void free_instance(inst_t *I) {
 
 /* ---- the calls ---------------------------------------------------------- */
 #if FMI_VERSION == 2
-#define GET_MASK  (S_INIT | S_EVENT | S_CONT | S_STEP | S_FAILED | S_TERM)
+#define GET_MASK  (S_INIT | S_EVENT | S_CONT | S_STEP | S_FAILED | S_TERM | S_ERR)
 #define SET_MASK  (S_INST | S_INIT | S_EVENT | S_CONT | S_STEP)
 #define TERM_MASK (S_EVENT | S_CONT | S_STEP | S_FAILED)
+#define DER_MASK  (S_INIT | S_EVENT | S_CONT | S_TERM | S_ERR)                     /* ME derivatives */
+#define DIR_MASK  (S_INIT | S_EVENT | S_CONT | S_STEP | S_FAILED | S_TERM | S_ERR)  /* directional */
 #else
 #define GET_MASK  (S_INST | S_INIT | S_EVENT | S_CONT | S_STEP | S_TERM)
 #define SET_MASK  (S_INST | S_INIT | S_EVENT | S_CONT | S_STEP)
 #define TERM_MASK (S_EVENT | S_CONT | S_STEP)
+#define DER_MASK  (S_INIT | S_EVENT | S_CONT | S_TERM)
+#define DIR_MASK  (S_INIT | S_EVENT | S_CONT | S_STEP | S_TERM)
 #endif
 
+/* Read every variable into v (one call per variable, so that one failing
+ * variable does not hide the others); 1 if all reads returned OK. */
+static int read_all(inst_t *I, double *v) {
+    int i, st, all = 1;
+    for (i = 0; i < M->nvars && i < MAXVARS; i++) {
+        unsigned int vr = M->vars[i].vr;
+#if FMI_VERSION == 2
+        CALLST(I, "fmi2GetReal", GET_MASK, st, fmi2GetReal(I->c, &vr, 1, &v[i]));
+#else
+        CALLST(I, "fmi3GetFloat64", GET_MASK, st, fmi3GetFloat64(I->c, &vr, 1, &v[i], 1));
+#endif
+        if (st != 0) all = 0;
+        if (st == 3) return 0;
+    }
+    return all;
+}
+
 static void one_call(inst_t *I, rng_t *r) {
-    int n_err, ok, k = ri(r, 17);
+    int ok, k = ri(r, 17);
     stats.calls++;
-    /* progress through the life cycle more often than chance would */
-    if (I->st == S_INST && ri(r, 2)) k = 0;
+    /* progress through the life cycle more often than chance would; out of
+     * the error state by Reset or by restoring an FMU state */
+    if (I->st == S_AFTER_ERROR && ri(r, 2)) k = (int[]){12, 8, 9}[ri(r, 3)];
+    else if (I->st == S_INST && ri(r, 2)) k = 0;
     else if (I->st == S_INIT && ri(r, 2)) k = 1;
     else if (I->st == S_STEP && ri(r, 3) == 0) k = 2;
     unsigned int vr[4];
@@ -244,6 +311,9 @@ static void one_call(inst_t *I, rng_t *r) {
             fmi3Float64 last;
             ok = CALLST(I, "fmi3DoStep", I->cs ? S_STEP : 0, st,
                         fmi3DoStep(I->c, tc, h, fmi3True, &ev, &term, &early, &last));
+            if (I->cs && I->st == S_STEP && st <= 1 &&
+                !(fabs(last - (tc + h)) <= 1e-12 * fmax(1.0, fabs(tc + h))))
+                FAIL(I, "fmi3DoStep(%.17g, %.17g) returned %d with lastSuccessfulTime = %.17g", tc, h, st, last);
             if (I->cs && I->st == S_STEP && st <= 1) { I->t = tc + h; stats.steps_ok++; }
             if (I->cs && I->st == S_STEP && st == 2) stats.steps_discarded++;
         }
@@ -275,7 +345,11 @@ static void one_call(inst_t *I, rng_t *r) {
 #else
         ok = CALL(I, "fmi3GetFMUState", S_ALL, fmi3GetFMUState(I->c, &I->fmu_states[slot]));
 #endif
-        if (ok) { I->slot_st[slot] = I->st; I->slot_t[slot] = I->t; }
+        if (ok) {
+            I->slot_st[slot] = I->st;
+            I->slot_t[slot] = I->t;
+            I->slot_has_v[slot] = (GET_MASK & I->st) && M->nvars <= MAXVARS && read_all(I, I->slot_v[slot]);
+        }
         break;
     }
     case 8: {   /* restore one (the abstract state follows the state's own) */
@@ -286,7 +360,23 @@ static void one_call(inst_t *I, rng_t *r) {
 #else
         ok = CALL(I, "fmi3SetFMUState", S_ALL, fmi3SetFMUState(I->c, I->fmu_states[slot]));
 #endif
-        if (ok) { I->st = I->slot_st[slot]; I->t = I->slot_t[slot]; stats.restored++; }
+        if (ok) {
+            double now[MAXVARS];
+            int was_error = I->st == S_AFTER_ERROR, i2;
+            I->st = I->slot_st[slot];
+            I->t = I->slot_t[slot];
+            stats.restored++;
+            if (was_error) stats.recovered++;
+            if (I->slot_has_v[slot] && read_all(I, now)) {
+                stats.compared++;
+                for (i2 = 0; i2 < M->nvars; i2++)
+                    if (memcmp(&now[i2], &I->slot_v[slot][i2], sizeof(double)) != 0) {
+                        FAIL(I, "after SetFMUstate %s = %.17g, when the state was taken %.17g", M->vars[i2].name,
+                             now[i2], I->slot_v[slot][i2]);
+                        break;
+                    }
+            }
+        }
         break;
     }
     case 9: {   /* serialize a state, corrupt it (or not), deserialize */
@@ -296,17 +386,22 @@ static void one_call(inst_t *I, rng_t *r) {
         int st;
         if (!I->fmu_states[slot]) break;
 #if FMI_VERSION == 2
-        if (fmi2SerializedFMUstateSize(I->c, I->fmu_states[slot], &size) != fmi2OK) break;
+        if (!CALL(I, "fmi2SerializedFMUstateSize", S_ALL, fmi2SerializedFMUstateSize(I->c, I->fmu_states[slot], &size)))
+            break;
         free(I->blob);
         I->blob = (unsigned char *)malloc(size);
         I->blob_size = size;
-        if (fmi2SerializeFMUstate(I->c, I->fmu_states[slot], (fmi2Byte *)I->blob, size) != fmi2OK) break;
+        if (!CALL(I, "fmi2SerializeFMUstate", S_ALL,
+                  fmi2SerializeFMUstate(I->c, I->fmu_states[slot], (fmi2Byte *)I->blob, size)))
+            break;
 #else
-        if (fmi3SerializedFMUStateSize(I->c, I->fmu_states[slot], &size) != fmi3OK) break;
+        if (!CALL(I, "fmi3SerializedFMUStateSize", S_ALL, fmi3SerializedFMUStateSize(I->c, I->fmu_states[slot], &size)))
+            break;
         free(I->blob);
         I->blob = (unsigned char *)malloc(size);
         I->blob_size = size;
-        if (fmi3SerializeFMUState(I->c, I->fmu_states[slot], I->blob, size) != fmi3OK) break;
+        if (!CALL(I, "fmi3SerializeFMUState", S_ALL, fmi3SerializeFMUState(I->c, I->fmu_states[slot], I->blob, size)))
+            break;
 #endif
         switch (ri(r, 4)) {
         case 0: break;                                                    /* intact */
@@ -319,11 +414,10 @@ static void one_call(inst_t *I, rng_t *r) {
         }
         }
 #if FMI_VERSION == 2
-        st = fmi2DeSerializeFMUstate(I->c, (const fmi2Byte *)I->blob, size, &back);
+        CALLST(I, "fmi2DeSerializeFMUstate", S_ALL, st, fmi2DeSerializeFMUstate(I->c, (const fmi2Byte *)I->blob, size, &back));
 #else
-        st = fmi3DeserializeFMUState(I->c, I->blob, size, &back);
+        CALLST(I, "fmi3DeserializeFMUState", S_ALL, st, fmi3DeserializeFMUState(I->c, I->blob, size, &back));
 #endif
-        if (st == 4) FAIL(I, "DeSerializeFMUstate returned Fatal");
         if (st >= 3) stats.blobs_rejected++;
         if (st <= 1 && back) {
             if (I->fmu_states[(slot + 1) % 4]) {
@@ -336,6 +430,8 @@ static void one_call(inst_t *I, rng_t *r) {
             I->fmu_states[(slot + 1) % 4] = back;
             I->slot_st[(slot + 1) % 4] = I->slot_st[slot];
             I->slot_t[(slot + 1) % 4] = I->slot_t[slot];
+            /* a blob that was corrupted yet accepted need not give the same values */
+            I->slot_has_v[(slot + 1) % 4] = 0;
         }
         break;
     }
@@ -357,13 +453,17 @@ static void one_call(inst_t *I, rng_t *r) {
         if (ok && (I->st & TERM_MASK)) I->st = S_TERM;
         break;
     case 12:
-        if (ri(r, 3)) break;   /* rarer: Reset */
+        if (I->st != S_AFTER_ERROR && ri(r, 3)) break;   /* rarer: Reset (except out of the error state) */
 #if FMI_VERSION == 2
         ok = CALL(I, "fmi2Reset", S_ALL, fmi2Reset(I->c));
 #else
         ok = CALL(I, "fmi3Reset", S_ALL, fmi3Reset(I->c));
 #endif
-        if (ok) { I->st = S_INST; I->t = M->default_start_time; }
+        if (ok) {
+            if (I->st == S_AFTER_ERROR) stats.recovered++;
+            I->st = S_INST;
+            I->t = M->default_start_time;
+        }
         break;
     case 13: {   /* Model Exchange: time and states */
         double x[64];
@@ -384,10 +484,9 @@ static void one_call(inst_t *I, rng_t *r) {
         int st;
         if (!nx) break;
 #if FMI_VERSION == 2
-        CALLST(I, "fmi2GetDerivatives", I->cs ? 0 : (S_INIT | S_EVENT | S_CONT | S_TERM), st,
-               fmi2GetDerivatives(I->c, dx, nx));
+        CALLST(I, "fmi2GetDerivatives", I->cs ? 0 : DER_MASK, st, fmi2GetDerivatives(I->c, dx, nx));
 #else
-        CALLST(I, "fmi3GetContinuousStateDerivatives", I->cs ? 0 : (S_INIT | S_EVENT | S_CONT | S_TERM), st,
+        CALLST(I, "fmi3GetContinuousStateDerivatives", I->cs ? 0 : DER_MASK, st,
                fmi3GetContinuousStateDerivatives(I->c, dx, nx));
 #endif
         if (st <= 1) check_finite(I, "GetDerivatives", dx, nx);
@@ -418,12 +517,12 @@ static void one_call(inst_t *I, rng_t *r) {
         int st;
         for (i = 0; i < n; i++) seed[i] = value(r, NULL);
 #if FMI_VERSION == 2
-        st = fmi2GetDirectionalDerivative(I->c, vr, n, vr, n, seed, sens);
+        CALLST(I, "fmi2GetDirectionalDerivative", DIR_MASK, st,
+               fmi2GetDirectionalDerivative(I->c, vr, n, vr, n, seed, sens));
 #else
-        st = fmi3GetDirectionalDerivative(I->c, vr, n, vr, n, seed, n, sens, n);
+        CALLST(I, "fmi3GetDirectionalDerivative", DIR_MASK, st,
+               fmi3GetDirectionalDerivative(I->c, vr, n, vr, n, seed, n, sens, n));
 #endif
-        if (st == 4) FAIL(I, "GetDirectionalDerivative returned Fatal");
-        if (st <= 1 && (I->st & (S_INST))) FAIL(I, "GetDirectionalDerivative returned OK in Instantiated");
         if (st <= 1) check_finite(I, "GetDirectionalDerivative", sens, n);
         break;
     }
@@ -441,13 +540,20 @@ static int fuzz(unsigned long long seed0, int nseq, int ncalls) {
         instantiate(&I, M->cs_only ? 1 : ri(&r, 2), ri(&r, 2));
         if (!I.c) { FAIL(&I, "instantiation failed"); failures++; continue; }
         for (k = 0; k < ncalls; k++) one_call(&I, &r);
+#if FMI_VERSION == 3
+        if (!I.logging_on && I.log.n_msgs)
+            FAIL(&I, "loggingOn = false, yet the FMU called logMessage %d times", I.log.n_msgs);
+#endif
+        if (!I.logging_on && I.log.n_trace)
+            FAIL(&I, "loggingOn = false, yet the FMU sent %d call-trace messages", I.log.n_trace);
         free_instance(&I);
         failures += I.failures;
     }
     printf("%s FMI %d: %d sequences of %d calls from seed %llu, %d failures (%ld calls: %ld initializations, "
-           "%ld steps OK, %ld discarded, %ld states restored, %ld state blobs rejected)\n", M->name, FMI_VERSION,
+           "%ld steps OK, %ld discarded, %ld states restored, %ld state blobs rejected, %ld errors, "
+           "%ld recoveries from the error state, %ld restored states compared)\n", M->name, FMI_VERSION,
            nseq, ncalls, seed0, failures, stats.calls, stats.init_ok, stats.steps_ok, stats.steps_discarded,
-           stats.restored, stats.blobs_rejected);
+           stats.restored, stats.blobs_rejected, stats.errors, stats.recovered, stats.compared);
     return failures ? 1 : 0;
 }
 

@@ -1,6 +1,8 @@
 """The seeded FMI call-sequence fuzzer, the leak cycle and the thread check
 (tests/fmi_fuzz.c) on every FMU, FMI 2 and 3, compiled from the FMU's own
-sources with -fsanitize=address,undefined (issue 11).
+sources with -fsanitize=address,undefined (issue 11); the thread check also
+under ThreadSanitizer (-fsanitize=thread: independent instances in threads
+share no mutable state).
 
 Each FMU's harness runs a bounded campaign here (FUZZ_SEQUENCES sequences of
 FUZZ_CALLS calls from a fixed seed, reproducible; a failure prints its
@@ -22,31 +24,34 @@ HERE = Path(__file__).resolve().parent
 FUZZ_SEED = int(os.environ.get("FINGERSIM_FUZZ_SEED", "20261215"))
 FUZZ_SEQUENCES = int(os.environ.get("FINGERSIM_FUZZ_SEQUENCES", "40"))
 FUZZ_CALLS = int(os.environ.get("FINGERSIM_FUZZ_CALLS", "60"))
-SANITIZE = ["-fsanitize=address,undefined", "-fno-sanitize-recover=undefined", "-fno-omit-frame-pointer"]
+SANITIZE = {"address": ["-fsanitize=address,undefined", "-fno-sanitize-recover=undefined",
+                        "-fno-omit-frame-pointer"],
+            "thread": ["-fsanitize=thread", "-fno-omit-frame-pointer"]}
 ENV = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=0:exitcode=23",
-           UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:exitcode=24")
+           UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:exitcode=24",
+           TSAN_OPTIONS="halt_on_error=1:exitcode=25")
 
 
 @pytest.fixture(scope="module")
 def harness(fmu_dir, tmp_path_factory):
-    """model, version -> path of the sanitized harness built from the FMU's sources."""
+    """model, version[, sanitizer] -> path of the sanitized harness built from the FMU's sources."""
     root = tmp_path_factory.mktemp("fuzz")
     built = {}
 
-    def get(model, version):
-        if (model, version) in built:
-            return built[model, version]
-        d = root / f"fmi{version}" / model
+    def get(model, version, sanitizer="address"):
+        if (model, version, sanitizer) in built:
+            return built[model, version, sanitizer]
+        d = root / sanitizer / f"fmi{version}" / model
         with zipfile.ZipFile(Path(fmu_dir) / f"fmi{version}" / f"{model}.fmu") as z:
             z.extractall(d)
         src = d / "sources"
         exe = d / "fuzz"
-        cmd = ["gcc", "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", *SANITIZE,
+        cmd = ["gcc", "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", *SANITIZE[sanitizer],
                f"-DFMI_VERSION={version}", f"-I{fmi_header_dir()}", f"-I{src}", str(HERE / "fmi_fuzz.c"),
                *sorted(str(p) for p in src.glob("*.c")), "-o", str(exe), "-lm", "-lpthread"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         assert proc.returncode == 0, proc.stderr[-3000:]
-        built[model, version] = exe
+        built[model, version, sanitizer] = exe
         return exe
     return get
 
@@ -71,8 +76,12 @@ def test_fuzzed_call_sequences_follow_the_state_machine(harness, model, version)
     # the campaign reached the interesting states (initialized, stepped or evaluated, restored)
     line = [ln for ln in out.splitlines() if "sequences of" in ln][-1]
     n = {k: int(re.search(rf"(\d+) {k}", line).group(1))
-         for k in ("initializations", "steps OK", "states restored", "state blobs rejected")}
+         for k in ("initializations", "steps OK", "states restored", "state blobs rejected", "errors",
+                   "recoveries from the error state", "restored states compared")}
     assert n["initializations"] > 10 and n["states restored"] > 5 and n["state blobs rejected"] > 5, line
+    # the error state was entered and left again (Reset, SetFMUstate), restored values were compared
+    assert n["errors"] > 10 and n["recoveries from the error state"] > 5, line
+    assert n["restored states compared"] > 5, line
     if BUILT_CS_STEPS[model]:
         assert n["steps OK"] > 20, line
 
@@ -85,9 +94,21 @@ def test_no_leak_over_instantiate_step_state_free_cycles(harness, model, version
     assert rc == 0 and "LeakSanitizer" not in out, out[-4000:]
 
 
-@pytest.mark.parametrize("model,version", [(m, v) for m in MODELS for v in (2, 3)
-                                           if m in ("UnderactuatedFinger", "FingerDynamics",
-                                                    "VelocityController")])
+THREAD_CASES = [(m, v) for m in MODELS for v in (2, 3)
+                if m in ("UnderactuatedFinger", "FingerDynamics", "VelocityController")]
+
+
+@pytest.mark.parametrize("model,version", THREAD_CASES)
 def test_eight_instances_in_threads_bit_identical_to_one(harness, model, version):
     rc, out = _run(harness(model, version), "threads")
     assert rc == 0 and "bit-identical" in out, out[-4000:]
+
+
+@pytest.mark.parametrize("model,version", CASES)
+def test_instances_in_threads_free_of_data_races(harness, model, version):
+    """ThreadSanitizer over 8 threads, each instantiating, initialising,
+    stepping, taking, serializing and restoring FMU states and freeing its own
+    instances (any race report fails: the runtime keeps no global mutable
+    state), with the results still bit-identical to one thread."""
+    rc, out = _run(harness(model, version, "thread"), "threads")
+    assert rc == 0 and "ThreadSanitizer" not in out and "bit-identical" in out, out[-4000:]

@@ -11,7 +11,7 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from fingersim.catalog import MODELS
-from fmi_driver import Driver, ERROR, OK, status_of
+from fmi_driver import assert_refused_in_error_state, Driver, ERROR, OK, status_of
 
 CASES = [(m, v) for m in MODELS for v in (2, 3)]
 #: models with discrete-time states are Co-Simulation only
@@ -97,15 +97,21 @@ def test_nan_input_and_parameter_rejected_with_message(fmu_dir, model, version, 
         params = _float_vars(md, "parameter")
         assert status_of(lambda: d.set(**{params[0].name: math.nan})) == ERROR
         assert "not finite" in d.last_message() and params[0].name in d.last_message()
+        # an Error takes the instance into the error state; Reset leads out of it
+        assert status_of(lambda: d.init(0.0)) == ERROR
+        d.reset()
         inputs = _float_vars(md, "input")
         if inputs:
             assert status_of(lambda: d.set(**{inputs[0].name: math.inf})) == ERROR
             assert "not finite" in d.last_message()
+            d.reset()
         d.init(0.0)
         if inputs:
             assert status_of(lambda: d.set(**{inputs[0].name: math.nan})) == ERROR
             assert "not finite" in d.last_message()
-            # the instance is still usable
+            assert_refused_in_error_state(d)
+            d.reset()
+            d.init(0.0)
             d.set(**{inputs[0].name: inputs[0].start})
         outs = [v.name for v in md.modelVariables if v.causality == "output"]
         assert all(np.isfinite(d.get(*outs)))
@@ -131,7 +137,7 @@ def test_cs_only_model_refuses_model_exchange(fmu_dir, model, version):
     else:
         fmu = FMU3Model(guid=md.guid, unzipDirectory=d, modelIdentifier=model, instanceName="me")
         with pytest.raises(Exception, match="nstantiate"):
-            fmu.instantiate(logMessage=lambda env, st, cat, msg: messages.append(msg.decode()))
+            fmu.instantiate(loggingOn=True, logMessage=lambda env, st, cat, msg: messages.append(msg.decode()))
     assert any("Co-Simulation only" in m for m in messages), messages
 
 
@@ -142,15 +148,19 @@ def test_out_of_sequence_and_bad_step(fmu_dir, model, version):
     try:
         # doStep before initialization: illegal in state instantiated
         assert status_of(lambda: d.step(0.0, 1e-3)) == ERROR
-        assert "instantiated" in d.last_message().lower() or "state" in d.last_message().lower()
+        assert "called in state instantiated" in d.last_message()
+        d.reset()
         d.init(0.0)
-        assert status_of(lambda: d.step(0.0, 0.0)) == ERROR
-        assert "step" in d.last_message().lower()
-        assert status_of(lambda: d.step(0.0, -1e-3)) == ERROR
-        # a wrong communication point
-        assert status_of(lambda: d.step(0.5, 1e-3)) == ERROR
-        # still usable after the rejected calls
+        start = d.get_state()
+        # each rejected step leaves the instance in the error state (refusing the
+        # next step) until an FMU state taken before is restored
+        for t, h, what in ((0.0, 0.0, "step"), (0.0, -1e-3, "step"), (0.5, 1e-3, "0.5")):
+            assert status_of(lambda: d.step(t, h)) == ERROR
+            assert what in d.last_message().lower()
+            assert_refused_in_error_state(d)
+            d.set_state(start)
         assert status_of(lambda: d.step(0.0, 1e-3)) == OK
+        d.free_state(start)
     finally:
         d.free()
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from fmi_driver import Driver, ERROR, OK, WARNING, status_of
+from fmi_driver import Driver, ERROR, OK, WARNING, assert_refused_in_error_state, status_of
 
 VERSIONS = (2, 3)
 
@@ -24,12 +24,16 @@ def _path(fmu_dir, model, version):
 @pytest.mark.parametrize("h", [1e6, 1e8, 1e300])
 def test_huge_step_of_a_sampled_controller_is_refused_at_once(fmu_dir, version, h):
     """VelocityController (1 ms samples): h = 1e6 s would be 1e9 samples. Refused
-    before any work, with the limit in the message; the instance still steps."""
+    before any work, with the limit in the message; the instance is then in the
+    error state, and steps again from an FMU state restored."""
     d = Driver(_path(fmu_dir, "VelocityController", version), "CS")
     try:
         d.init(0.0)
+        s = d.get_state()
         assert status_of(lambda: d.step(0.0, h)) == ERROR
         assert "sample instants" in d.last_message() and "at most 1000000" in d.last_message()
+        assert_refused_in_error_state(d)
+        d.set_state(s)
         assert status_of(lambda: d.step(0.0, 1e-3)) == OK
     finally:
         d.free()
@@ -169,6 +173,64 @@ def test_step_past_the_stop_time_is_an_error(fmu_dir, version):
         d.free()
 
 
+@pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize("kind", ["CS", "ME"])
+def test_an_error_leaves_the_instance_in_the_error_state(fmu_dir, version, kind):
+    """After a call returns Error the instance is in FMI 2's state "error" or
+    FMI 3's Terminated: every call the standard does not allow there is refused
+    (the step or SetTime, setting a value, initialisation), the getters still
+    answer (for debugging); an FMU state restored or Reset leads out of it."""
+    d = Driver(_path(fmu_dir, "DCMotor", version), kind)
+    state = "error" if version == 2 else "terminated"
+    try:
+        d.init(0.0)
+        before = d.get_state()
+        current = d.get1("current")
+        assert status_of(lambda: d.set(voltage=math.nan)) == ERROR
+        assert "not finite" in d.last_message()
+        assert_refused_in_error_state(d)
+        assert status_of(lambda: d.set(voltage=1.0)) == ERROR
+        assert f"called in state {state}" in d.last_message()
+        assert d.get1("current") == current          # getters answer in the error state
+        d.set_state(before)                    # back to the state taken before the error
+        if kind == "CS":
+            assert status_of(lambda: d.step(0.0, 1e-3)) == OK
+        else:
+            assert status_of(lambda: d.fmu.setTime(1e-3)) == OK
+        assert status_of(lambda: d.set(voltage=math.inf)) == ERROR
+        d.reset()                              # Reset: instantiated again
+        d.init(0.0)
+        assert d.get1("current") == current
+        d.free_state(before)
+    finally:
+        d.free()
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_logger_with_logging_off(fmu_dir, version):
+    """FMI 3 (3.0, fmi3Instantiate*): with loggingOn = false the FMU never calls
+    logMessage, not even for an Error, until fmi3SetDebugLogging switches it on.
+    FMI 2 (2.0.4, 2.1.3): loggingOn switches debug logging only; an Error is
+    still reported through the logger (the importer shows it), the call trace
+    (category logCalls) is not sent."""
+    d = Driver(_path(fmu_dir, "DCMotor", version), "CS", logging=False)
+    try:
+        d.init(0.0)
+        d.step(0.0, 1e-3)
+        assert status_of(lambda: d.set(voltage=math.nan)) == ERROR
+        if version == 3:
+            assert d.logs == []
+            d.reset()
+            d.fmu.setDebugLogging(True, [])
+            assert status_of(lambda: d.set(voltage=math.nan)) == ERROR
+            assert "not finite" in d.last_message()
+        else:
+            assert [(st, cat) for st, cat, _ in d.logs] == [(ERROR, "logStatusError")], d.logs
+            assert "not finite" in d.last_message()
+    finally:
+        d.free()
+
+
 def test_fmi3_event_mode_requests_are_refused(fmu_dir):
     from fmpy import fmi3
     path = _path(fmu_dir, "DCMotor", 3)
@@ -180,11 +242,13 @@ def test_fmi3_event_mode_requests_are_refused(fmu_dir):
         f = fmi3.FMU3Slave(guid=md.guid, unzipDirectory=probe.dir, modelIdentifier="DCMotor",
                            instanceName="ev")
         with pytest.raises(Exception):
-            f.instantiate(eventModeUsed=True,
+            f.instantiate(eventModeUsed=True, loggingOn=True,
                           logMessage=lambda env, st, cat, msg: logs.append(msg.decode()))
         assert any("eventModeUsed" in m for m in logs), logs
         probe.init(0.0)
         assert status_of(lambda: probe.fmu.enterEventMode()) == ERROR
+        probe.reset()
+        probe.init(0.0)
         probe.fmu.terminate()
         assert status_of(lambda: probe.set(voltage=1.0)) == ERROR
         assert "terminated" in probe.last_message()

@@ -123,6 +123,7 @@ def test_non_positive_length(fmu_dir, version):
     try:
         assert status_of(lambda: d.set(L13=-0.01)) == ERROR
         assert "L13" in d.last_message() and "minimum" in d.last_message()
+        d.fmu.reset()   # out of the error state
         d.set(L1=0.0)
         assert status_of(lambda: d.init(0.0)) == ERROR
         assert any("L1 must be positive" in m for m in d.messages()), d.messages()

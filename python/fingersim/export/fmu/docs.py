@@ -67,9 +67,17 @@ INTERFACE_TEXT = (
     "FMU states: a serialized state carries its format version, FMI version, interface type, "
     "the model's name and token and a checksum; every field (sizes, finiteness, ranges, the "
     "machine state, the sample counter) is checked before the instance is touched, and a "
-    "rejected state leaves it as it was. FreeInstance also frees FMU states the importer did "
-    "not free. Co-Simulation with hasEventMode = false: fmi3InstantiateCoSimulation with "
-    "eventModeUsed = true fails, and fmi3EnterEventMode is an error."
+    "rejected state changes no value of the instance. FreeInstance also frees FMU states the "
+    "importer did not free. Co-Simulation with hasEventMode = false: fmi3InstantiateCoSimulation "
+    "with eventModeUsed = true fails, and fmi3EnterEventMode is an error. "
+    "Errors: a call that returns fmiError (a call out of sequence included) leaves the instance "
+    "in FMI 2's state error or FMI 3's Terminated, as the standards require: later calls are "
+    "refused except the getters (for debugging), the FMU-state functions, fmiSetDebugLogging, "
+    "fmiReset and fmiFreeInstance; restoring an FMU state taken before (fmiSetFMUstate) or "
+    "fmiReset leads out of it. Logging: FMI 3 with loggingOn = false never calls logMessage "
+    "(until fmi3SetDebugLogging switches logging on); FMI 2 reports Warning, Discard and Error "
+    "messages through the logger whatever loggingOn is (the importer shows them in debug mode, "
+    "FMI 2.0.4 section 2.1.3) and sends the call trace (category logCalls) only with loggingOn."
 )
 
 

@@ -155,10 +155,16 @@ static const char *category_name(unsigned cat) {
     return "logCalls";
 }
 
-/* Status messages are delivered unless their category was switched off;
- * the call trace only while debug logging is on. */
+/* FMI 3: with loggingOn = false the FMU does not call logMessage at all
+ * (FMI 3.0, fmi3Instantiate*, until fmi3SetDebugLogging switches it on).
+ * FMI 2: loggingOn switches debug logging only: a Warning, Discard or Error
+ * status is reported through the logger whatever loggingOn is (FMI 2.0.4,
+ * section 2.1.3: the logger "was called" and shows the message only in
+ * debug mode), unless its category was switched off; the call trace only
+ * while debug logging is on. */
 static int log_enabled(const fm_instance *I, unsigned cat) {
     if (!I || !I->cb.bridge) return 0;
+    if (I->fmi == 3 && !I->logging_on) return 0;
     if (cat == FM_LOG_CALLS) return I->logging_on && (I->log_mask & cat);
     return (I->log_mask & cat) != 0;
 }
@@ -172,6 +178,7 @@ static void vlog(const fm_instance *I, fm_status st, unsigned cat, const char *f
 
 void fm_log(fm_instance *I, fm_status st, const char *fmt, ...) {
     va_list ap;
+    if (I && st >= FM_ERROR) I->state = I->fmi == 2 ? FM_S_ERROR : FM_S_TERMINATED;
     va_start(ap, fmt);
     vlog(I, st, status_category(st), fmt, ap);
     va_end(ap);
@@ -201,10 +208,10 @@ static void log_early(const fm_callbacks *cb, const char *name, const char *fmt,
 static const char *state_name(const fm_instance *I, int st) {
     static const char *const n2[FM_S_COUNT] = {
         "instantiated", "initializationMode", "eventMode", "continuousTimeMode",
-        "stepComplete", "stepFailed", "terminated" };
+        "stepComplete", "stepFailed", "terminated", "error" };
     static const char *const n3[FM_S_COUNT] = {
         "instantiated", "initializationMode", "eventMode", "continuousTimeMode",
-        "stepMode", "stepDiscarded", "terminated" };
+        "stepMode", "stepDiscarded", "terminated", "error" };
     int i;
     for (i = 0; i < FM_S_COUNT; i++)
         if (st == (1 << i)) return I->fmi == 2 ? n2[i] : n3[i];
@@ -237,7 +244,7 @@ int fm_check(fm_instance *I, const char *func, int mask) {
     allowed[0] = '\0';
     for (i = 0; i < FM_S_COUNT; i++) {
         if (!(mask & (1 << i))) continue;
-        if (I->fmi == 3 && (1 << i) == FM_S_STEP_FAILED) continue;
+        if (I->fmi == 3 && ((1 << i) & (FM_S_STEP_FAILED | FM_S_ERROR))) continue;
         len += (size_t)snprintf(allowed + len, sizeof allowed - len, "%s%s",
                                 len ? ", " : "", state_name(I, 1 << i));
         if (len >= sizeof allowed) break;
@@ -681,19 +688,23 @@ fm_instance *fm_instantiate(int fmi, fm_type type, const char *func, const char 
     const char *bad;
     fm_instance *I;
     int i, nk = 0;
+    /* FMI 3 with loggingOn = false: not even a failed instantiation calls logMessage */
+    fm_callbacks quiet = *cb;
+    const fm_callbacks *early = cb;
+    if (fmi == 3 && !logging_on) { quiet.bridge = NULL; early = &quiet; }
 
-    if (!instance_name) { log_early(cb, "", "%s: instanceName is NULL", func); return NULL; }
+    if (!instance_name) { log_early(early, "", "%s: instanceName is NULL", func); return NULL; }
     if (!token || strcmp(token, m->token) != 0) {
-        log_early(cb, instance_name, "%s: %s '%s' does not match this model's '%s' (model %s)", func,
+        log_early(early, instance_name, "%s: %s '%s' does not match this model's '%s' (model %s)", func,
                   fmi == 2 ? "fmuGUID" : "instantiationToken", token ? token : "(null)", m->token, m->name);
         return NULL;
     }
     if ((bad = check_model(m)) != NULL) {
-        log_early(cb, instance_name, "%s: inconsistent model table of %s: %s", func, m->name, bad);
+        log_early(early, instance_name, "%s: inconsistent model table of %s: %s", func, m->name, bad);
         return NULL;
     }
     if (type == FM_MODEL_EXCHANGE && m->cs_only) {
-        log_early(cb, instance_name, "%s: %s provides Co-Simulation only, not Model Exchange (it has %d "
+        log_early(early, instance_name, "%s: %s provides Co-Simulation only, not Model Exchange (it has %d "
                   "discrete-time state%s sampled every %g s, which only its own Co-Simulation step performs)",
                   func, m->name, m->nd, m->nd == 1 ? "" : "s", m->sample_period);
         return NULL;
@@ -706,7 +717,7 @@ fm_instance *fm_instantiate(int fmi, fm_type type, const char *func, const char 
         long long a = 0, r = 0, iw = 0, w = 0;
         if (!kernels[i]->eval || !kernels[i]->work) continue;
         if (kernels[i]->work(&a, &r, &iw, &w)) {
-            log_early(cb, instance_name, "%s: work size query of kernel %d failed", func, i);
+            log_early(early, instance_name, "%s: work size query of kernel %d failed", func, i);
             return NULL;
         }
         if (a > sz_arg) sz_arg = a;
@@ -716,7 +727,7 @@ fm_instance *fm_instantiate(int fmi, fm_type type, const char *func, const char 
     }
 
     I = (fm_instance *)fm_alloc(cb, 1, sizeof *I);
-    if (!I) { log_early(cb, instance_name, "%s: out of memory", func); return NULL; }
+    if (!I) { log_early(early, instance_name, "%s: out of memory", func); return NULL; }
     I->cb = *cb;
     I->m = m;
     I->fmi = fmi;
@@ -743,7 +754,7 @@ fm_instance *fm_instantiate(int fmi, fm_type type, const char *func, const char 
     I->piv = (int *)fm_alloc(cb, (size_t)m->nx, sizeof(int));
     I->warned = (unsigned char *)fm_alloc(cb, (size_t)m->nvars, 1);
     if (!I->name || !I->block || !I->vx || !I->arg || !I->res || !I->iw || !I->w || !I->piv || !I->warned) {
-        log_early(cb, instance_name, "%s: out of memory", func);
+        log_early(early, instance_name, "%s: out of memory", func);
         fm_free_instance(I);
         return NULL;
     }
@@ -1941,7 +1952,7 @@ static int invalid_payload(const fm_instance *I, const double *v, char *why, siz
         if (st == (double)(1 << b)) bit = 1 << b;
     if (bit < 0 || (I->type == FM_CO_SIMULATION && (bit & (FM_S_EVENT | FM_S_CONT))) ||
         (I->type == FM_MODEL_EXCHANGE && (bit & (FM_S_STEP | FM_S_STEP_FAILED))) ||
-        (I->fmi == 3 && bit == FM_S_STEP_FAILED)) {
+        (I->fmi == 3 && (bit & (FM_S_STEP_FAILED | FM_S_ERROR)))) {
         snprintf(why, len, "machine state %g is not a state of this instance", st);
         return 1;
     }

@@ -29,7 +29,11 @@ typedef enum {
 typedef enum { FM_MODEL_EXCHANGE = 0, FM_CO_SIMULATION = 1 } fm_type;
 
 /* States of the FMI state machine, one bit each (FM_S_STEP is fmi2
- * stepComplete / fmi3 Step Mode; FM_S_STEP_FAILED exists only in FMI 2). */
+ * stepComplete / fmi3 Step Mode; FM_S_STEP_FAILED and FM_S_ERROR exist only
+ * in FMI 2). A call that returns Error leaves the instance in FMI 2's state
+ * "error" and in FMI 3's Terminated (FMI 3.0, super state FMU State Setable):
+ * from there only the calls the standard allows in that state succeed (getters
+ * for debugging, the FMU-state functions, Reset, FreeInstance). */
 enum {
     FM_S_INSTANTIATED = 1 << 0,
     FM_S_INIT         = 1 << 1,
@@ -38,8 +42,9 @@ enum {
     FM_S_STEP         = 1 << 4,
     FM_S_STEP_FAILED  = 1 << 5,
     FM_S_TERMINATED   = 1 << 6,
-    FM_S_COUNT        = 7,
-    FM_S_ANY          = (1 << 7) - 1,
+    FM_S_ERROR        = 1 << 7,
+    FM_S_COUNT        = 8,
+    FM_S_ANY          = (1 << 8) - 1,
     /* flags that may be or-ed into a mask given to fm_check() */
     FM_ONLY_ME        = 1 << 16,   /* function exists for Model Exchange only */
     FM_ONLY_CS        = 1 << 17    /* function exists for Co-Simulation only */
@@ -105,7 +110,10 @@ int fm_null(fm_instance *I, const char *func, const char *what, const void *ptr,
 #else
 #define FM_FORMAT(f, a)
 #endif
-void fm_log(fm_instance *I, fm_status status, const char *fmt, ...) FM_FORMAT(3, 4);  /* category from status */
+/* Category from status. Logging with status Error (or Fatal) also puts the
+ * instance into the error state (see FM_S_ERROR): every call that returns
+ * Error logs its reason with fm_log first, so the two cannot differ. */
+void fm_log(fm_instance *I, fm_status status, const char *fmt, ...) FM_FORMAT(3, 4);
 void fm_log_call(fm_instance *I, const char *fmt, ...) FM_FORMAT(2, 3);               /* category logCalls */
 int fm_logging_calls(const fm_instance *I);                             /* logCalls enabled? */
 fm_status fm_set_debug_logging(fm_instance *I, const char *func, int on,

@@ -22,6 +22,8 @@
 #define STEP   FM_S_STEP
 #define FAILED FM_S_STEP_FAILED
 #define TERM   FM_S_TERMINATED
+#define ERR    FM_S_ERROR   /* entered by every call that returns fmi2Error: only getters (for debugging),
+                               the FMU-state functions, SetDebugLogging, Reset and FreeInstance remain */
 
 #define MASK_SetDebugLogging         FM_S_ANY
 #define MASK_SetupExperiment         INST
@@ -29,11 +31,11 @@
 #define MASK_ExitInitializationMode  INIT
 #define MASK_Terminate               (EVENT | CONT | STEP | FAILED)
 #define MASK_Reset                   FM_S_ANY
-#define MASK_GetReal                 (INIT | EVENT | CONT | STEP | FAILED | TERM)
+#define MASK_GetReal                 (INIT | EVENT | CONT | STEP | FAILED | TERM | ERR)
 #define MASK_SetReal                 (INST | INIT | EVENT | CONT | STEP)
 #define MASK_SetOther                (INST | INIT | EVENT | STEP)
 #define MASK_FMUstate                FM_S_ANY
-#define MASK_GetDirectionalDerivative (INIT | EVENT | CONT | STEP | FAILED | TERM)
+#define MASK_GetDirectionalDerivative (INIT | EVENT | CONT | STEP | FAILED | TERM | ERR)
 /* Model Exchange */
 #define MASK_EnterEventMode          (FM_ONLY_ME | EVENT | CONT)
 #define MASK_NewDiscreteStates       (FM_ONLY_ME | EVENT)
@@ -41,16 +43,16 @@
 #define MASK_CompletedIntegratorStep (FM_ONLY_ME | CONT)
 #define MASK_SetTime                 (FM_ONLY_ME | EVENT | CONT)
 #define MASK_SetContinuousStates     (FM_ONLY_ME | CONT)
-#define MASK_GetEventIndicators      (FM_ONLY_ME | INIT | EVENT | CONT | TERM)
-#define MASK_GetContinuousStates     (FM_ONLY_ME | INIT | EVENT | CONT | TERM)
-#define MASK_GetDerivatives          (FM_ONLY_ME | INIT | EVENT | CONT | TERM)
-#define MASK_GetNominals             (FM_ONLY_ME | INST | INIT | EVENT | CONT | TERM)
+#define MASK_GetEventIndicators      (FM_ONLY_ME | INIT | EVENT | CONT | TERM | ERR)
+#define MASK_GetContinuousStates     (FM_ONLY_ME | INIT | EVENT | CONT | TERM | ERR)
+#define MASK_GetDerivatives          (FM_ONLY_ME | INIT | EVENT | CONT | TERM | ERR)
+#define MASK_GetNominals             (FM_ONLY_ME | INST | INIT | EVENT | CONT | TERM | ERR)
 /* Co-Simulation */
 #define MASK_SetRealInputDerivatives (FM_ONLY_CS | INST | INIT | STEP)
-#define MASK_GetRealOutputDerivatives (FM_ONLY_CS | STEP | FAILED | TERM)
+#define MASK_GetRealOutputDerivatives (FM_ONLY_CS | STEP | FAILED | TERM | ERR)
 #define MASK_DoStep                  (FM_ONLY_CS | STEP)
 #define MASK_CancelStep              (FM_ONLY_CS | STEP | FAILED)
-#define MASK_GetStatus               (FM_ONLY_CS | STEP | FAILED | TERM)
+#define MASK_GetStatus               (FM_ONLY_CS | STEP | FAILED | TERM | ERR)
 
 /* Start of every function with an instance: trace, NULL check, state check. */
 #define BEGIN(NAME, MASK, ...) \

@@ -124,7 +124,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     (void)nRequiredIntermediateVariables;
     (void)intermediateUpdate;
     if (eventModeUsed) {   /* modelDescription.xml: hasEventMode = "false" */
-        if (logMessage)
+        if (logMessage && loggingOn)
             logMessage(instanceEnvironment, fmi3Error, "logStatusError",
                        "fmi3InstantiateCoSimulation: eventModeUsed = true, but this FMU has no event mode "
                        "(hasEventMode = false)");
@@ -143,9 +143,9 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
                                                fmi3LogMessageCallback logMessage, fmi3ClockUpdateCallback clockUpdate,
                                                fmi3LockPreemptionCallback lockPreemption,
                                                fmi3UnlockPreemptionCallback unlockPreemption) {
-    (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
+    (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible;
     (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
-    if (logMessage)
+    if (logMessage && loggingOn)
         logMessage(instanceEnvironment, fmi3Error, "logStatusError",
                    "fmi3InstantiateScheduledExecution: this FMU does not support Scheduled Execution");
     return NULL;
