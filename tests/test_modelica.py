@@ -175,6 +175,68 @@ def test_interfaces_are_msl_compatible_and_self_contained():
         assert "Modelica." not in code, f
 
 
+# ------------------------------------------------------------------ diagrams
+_EXTENT = r"extent=\{\{(-?[\d.]+),(-?[\d.]+)\},\{(-?[\d.]+),(-?[\d.]+)\}\}"
+
+
+def _connector_centres(path):
+    """connector name -> centre of its Placement, read from a generated block's text."""
+    out = {}
+    for m in re.finditer(r"Interfaces\.Real(?:Input|Output) (\w+)[^\n]*\n\s*annotation\(Placement\("
+                         r"transformation\(" + _EXTENT, path.read_text()):
+        x0, y0, x1, y1 = map(float, m.group(2, 3, 4, 5))
+        out[m.group(1)] = ((x0 + x1) / 2, (y0 + y1) / 2)
+    return out
+
+
+@pytest.mark.parametrize("name", EXAMPLES)
+def test_example_diagram_is_wired(name):
+    """Every component of an example has a Placement and every connect a Line
+    from the source connector's centre to the destination connector's centre
+    (both read back from the blocks' Placement annotations, scaled into the
+    component's extent), inside the example's Diagram extent; every block
+    carries an Icon that names it, its connectors placed inputs left, outputs
+    right."""
+    text = (PKG / "Examples" / f"{name}.mo").read_text()
+    comps = {}
+    for m in re.finditer(r"^  (FingerSim\.[\w.]+) (\w+)[^\n]*\n\s*annotation\(Placement\(transformation\("
+                         + _EXTENT, text, re.M):
+        x0, y0, x1, y1 = map(float, m.group(3, 4, 5, 6))
+        comps[m.group(2)] = (m.group(1), (x0 + x1) / 2, (y0 + y1) / 2, (x1 - x0) / 200)
+    declared = re.findall(r"^  FingerSim\.[\w.]+ (\w+)", text, re.M)
+    assert declared and set(declared) == set(comps), (declared, comps)
+    dx = re.search(r"Diagram\(coordinateSystem\(" + _EXTENT, text)
+    assert dx, "no Diagram extent"
+    xmin, ymin, xmax, ymax = map(float, dx.groups())
+    connects = re.findall(r"connect\((\w+)\.(\w+), (\w+)\.(\w+)\)\s*annotation\(Line\(points=\{(.*?)\}, "
+                          r"color=", text)
+    assert connects and len(connects) == text.count("connect("), name
+    for a, pa, b, pb, pts in connects:
+        pts = [tuple(map(float, q.split(","))) for q in re.findall(r"\{(-?[\d.]+,-?[\d.]+)\}", pts)]
+        for inst, port, end in ((a, pa, pts[0]), (b, pb, pts[-1])):
+            cls, cx, cy, scale = comps[inst]
+            block = PKG.joinpath(*cls.split(".")[1:]).with_suffix(".mo")
+            px, py = _connector_centres(block)[port]
+            assert end == pytest.approx((cx + scale * px, cy + scale * py), abs=0.051), (inst, port, end)
+        assert pts[0][0] < pts[-1][0] or a == b, (a, b, pts)    # outputs (right) feed inputs (left)
+        assert all(xmin <= x <= xmax and ymin <= y <= ymax for x, y in pts), pts
+        # horizontal and vertical segments only
+        assert all(p[0] == q[0] or p[1] == q[1] for p, q in zip(pts, pts[1:])), pts
+
+
+def test_every_block_has_an_icon_with_its_connectors():
+    for name in MODELS:
+        path = PKG.joinpath(*catalog.LAYOUT.class_path(name).split(".")[1:]).with_suffix(".mo")
+        text = path.read_text()
+        assert "Icon(coordinateSystem(" in text and 'textString="%name"' in text, path
+        centres = _connector_centres(path)
+        n_ports = len(re.findall(r"Interfaces\.Real(?:Input|Output) \w+", text))
+        assert len(centres) == n_ports > 0, path
+        for port, (x, _) in centres.items():
+            is_input = re.search(rf"Interfaces\.RealInput {port}\b", text) is not None
+            assert (x < -100) if is_input else (x > 100), (path, port, x)
+
+
 # ----------------------------------------------------------------- examples
 @pytest.mark.parametrize("name", EXAMPLES)
 def test_example_simulates(runs, name):

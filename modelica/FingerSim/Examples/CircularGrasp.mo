@@ -7,31 +7,56 @@ model CircularGrasp "Fingertip positions of the five digits in a circular grasp"
   FingerSim.Kinematics.HandKinematics hand "Forward kinematics of the hand: 24 joint angles -> the five fingertip positions (modified D-H chains of Chen Chen et al. 2013, Tables 7-8)"
     annotation(Placement(transformation(extent={{-30,-10},{-10,10}})));
 equation
-  connect(pose.index_cmc, hand.index_cmc);
-  connect(pose.index_mcp_abd, hand.index_mcp_abd);
-  connect(pose.index_mcp, hand.index_mcp);
-  connect(pose.index_pip, hand.index_pip);
-  connect(pose.index_dip, hand.index_dip);
-  connect(pose.middle_cmc, hand.middle_cmc);
-  connect(pose.middle_mcp_abd, hand.middle_mcp_abd);
-  connect(pose.middle_mcp, hand.middle_mcp);
-  connect(pose.middle_pip, hand.middle_pip);
-  connect(pose.middle_dip, hand.middle_dip);
-  connect(pose.ring_cmc, hand.ring_cmc);
-  connect(pose.ring_mcp_abd, hand.ring_mcp_abd);
-  connect(pose.ring_mcp, hand.ring_mcp);
-  connect(pose.ring_pip, hand.ring_pip);
-  connect(pose.ring_dip, hand.ring_dip);
-  connect(pose.little_cmc, hand.little_cmc);
-  connect(pose.little_mcp_abd, hand.little_mcp_abd);
-  connect(pose.little_mcp, hand.little_mcp);
-  connect(pose.little_pip, hand.little_pip);
-  connect(pose.little_dip, hand.little_dip);
-  connect(pose.thumb_tmc_abd, hand.thumb_tmc_abd);
-  connect(pose.thumb_tmc, hand.thumb_tmc);
-  connect(pose.thumb_mcp, hand.thumb_mcp);
-  connect(pose.thumb_ip, hand.thumb_ip);
+  connect(pose.index_cmc, hand.index_cmc)
+    annotation(Line(points={{-69,8},{-32,8}}, color={0,0,127}));
+  connect(pose.index_mcp_abd, hand.index_mcp_abd)
+    annotation(Line(points={{-69,7.3},{-32,7.3}}, color={0,0,127}));
+  connect(pose.index_mcp, hand.index_mcp)
+    annotation(Line(points={{-69,6.6},{-32,6.6}}, color={0,0,127}));
+  connect(pose.index_pip, hand.index_pip)
+    annotation(Line(points={{-69,5.9},{-32,5.9}}, color={0,0,127}));
+  connect(pose.index_dip, hand.index_dip)
+    annotation(Line(points={{-69,5.2},{-32,5.2}}, color={0,0,127}));
+  connect(pose.middle_cmc, hand.middle_cmc)
+    annotation(Line(points={{-69,4.5},{-32,4.5}}, color={0,0,127}));
+  connect(pose.middle_mcp_abd, hand.middle_mcp_abd)
+    annotation(Line(points={{-69,3.8},{-32,3.8}}, color={0,0,127}));
+  connect(pose.middle_mcp, hand.middle_mcp)
+    annotation(Line(points={{-69,3.1},{-32,3.1}}, color={0,0,127}));
+  connect(pose.middle_pip, hand.middle_pip)
+    annotation(Line(points={{-69,2.4},{-32,2.4}}, color={0,0,127}));
+  connect(pose.middle_dip, hand.middle_dip)
+    annotation(Line(points={{-69,1.7},{-32,1.7}}, color={0,0,127}));
+  connect(pose.ring_cmc, hand.ring_cmc)
+    annotation(Line(points={{-69,1},{-32,1}}, color={0,0,127}));
+  connect(pose.ring_mcp_abd, hand.ring_mcp_abd)
+    annotation(Line(points={{-69,0.3},{-32,0.3}}, color={0,0,127}));
+  connect(pose.ring_mcp, hand.ring_mcp)
+    annotation(Line(points={{-69,-0.3},{-32,-0.3}}, color={0,0,127}));
+  connect(pose.ring_pip, hand.ring_pip)
+    annotation(Line(points={{-69,-1},{-32,-1}}, color={0,0,127}));
+  connect(pose.ring_dip, hand.ring_dip)
+    annotation(Line(points={{-69,-1.7},{-32,-1.7}}, color={0,0,127}));
+  connect(pose.little_cmc, hand.little_cmc)
+    annotation(Line(points={{-69,-2.4},{-32,-2.4}}, color={0,0,127}));
+  connect(pose.little_mcp_abd, hand.little_mcp_abd)
+    annotation(Line(points={{-69,-3.1},{-32,-3.1}}, color={0,0,127}));
+  connect(pose.little_mcp, hand.little_mcp)
+    annotation(Line(points={{-69,-3.8},{-32,-3.8}}, color={0,0,127}));
+  connect(pose.little_pip, hand.little_pip)
+    annotation(Line(points={{-69,-4.5},{-32,-4.5}}, color={0,0,127}));
+  connect(pose.little_dip, hand.little_dip)
+    annotation(Line(points={{-69,-5.2},{-32,-5.2}}, color={0,0,127}));
+  connect(pose.thumb_tmc_abd, hand.thumb_tmc_abd)
+    annotation(Line(points={{-69,-5.9},{-32,-5.9}}, color={0,0,127}));
+  connect(pose.thumb_tmc, hand.thumb_tmc)
+    annotation(Line(points={{-69,-6.6},{-32,-6.6}}, color={0,0,127}));
+  connect(pose.thumb_mcp, hand.thumb_mcp)
+    annotation(Line(points={{-69,-7.3},{-32,-7.3}}, color={0,0,127}));
+  connect(pose.thumb_ip, hand.thumb_ip)
+    annotation(Line(points={{-69,-8},{-32,-8}}, color={0,0,127}));
   annotation(experiment(StartTime=0.0, StopTime=1.0, Interval=0.1, Tolerance=1e-10),
+    Diagram(coordinateSystem(extent={{-100,-100},{100,100}})),
     Documentation(info="<html>
 <p>Fingertip positions of the five digits in a circular grasp.</p>
 <p>The circular grasp of Chen Chen et al. (2013), Table 4: the distal joints (and the little finger&#x27;s CMC) at half of the largest closure that keeps every dependent joint inside the static ranges of Table 6, the other joints from the grasp table; the outputs are the fingertip positions in the hand frame.</p>

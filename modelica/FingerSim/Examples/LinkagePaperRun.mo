@@ -7,11 +7,16 @@ model LinkagePaperRun "Underactuated finger linkage at the paper's constant cran
   FingerSim.Linkage.UnderactuatedFinger finger "One-DOF underactuated prosthetic finger linkage in natural coordinates (Soriano-Heras, Rubio, Barber 2024)"
     annotation(Placement(transformation(extent={{-30,-10},{-10,10}})));
 equation
-  connect(drive.omega, finger.omega);
-  connect(drive.omega_dot, finger.omega_dot);
-  connect(drive.Fx_contact, finger.Fx_contact);
-  connect(drive.Fy_contact, finger.Fy_contact);
+  connect(drive.omega, finger.omega)
+    annotation(Line(points={{-69,8},{-32,8}}, color={0,0,127}));
+  connect(drive.omega_dot, finger.omega_dot)
+    annotation(Line(points={{-69,2.7},{-32,2.7}}, color={0,0,127}));
+  connect(drive.Fx_contact, finger.Fx_contact)
+    annotation(Line(points={{-69,-2.7},{-32,-2.7}}, color={0,0,127}));
+  connect(drive.Fy_contact, finger.Fy_contact)
+    annotation(Line(points={{-69,-8},{-32,-8}}, color={0,0,127}));
   annotation(experiment(StartTime=0.0, StopTime=2.4, Interval=0.001, Tolerance=1e-10),
+    Diagram(coordinateSystem(extent={{-100,-100},{100,100}})),
     Documentation(info="<html>
 <p>Underactuated finger linkage at the paper&#x27;s constant crank rate (Tables 2-4).</p>
 <p>The run of Soriano-Heras, Rubio and Barber (2024), Tables 2-4: the crank turns from alpha0 (the start value of finger.alpha) for 2.4 s at the constant rate drive.k_omega = -0.399667 rad/s with the angular acceleration drive.k_omega_dot = 0 rad/s2; these are the start values of finger&#x27;s inputs omega and omega_dot, which the FMU and an unconnected input of the block declare too. The point positions (Table 2), the fingertip velocity (Table 3) and acceleration (Table 4) are the outputs of finger (mm in the tables).</p>

@@ -11,25 +11,44 @@ model NoLoadForwardDynamics "Forward dynamics driven by the no-load muscle torqu
   FingerSim.Dynamics.FingerDynamics finger "Forward dynamics of the planar 3R index finger (Chen Chen et al. 2013, Section 5)"
     annotation(Placement(transformation(extent={{90,-10},{110,10}})));
 equation
-  connect(motion.theta_mcp, inverse.theta_mcp);
-  connect(motion.theta_pip, inverse.theta_pip);
-  connect(motion.theta_dip, inverse.theta_dip);
-  connect(motion.omega_mcp, inverse.omega_mcp);
-  connect(motion.omega_pip, inverse.omega_pip);
-  connect(motion.omega_dip, inverse.omega_dip);
-  connect(motion.domega_mcp, inverse.domega_mcp);
-  connect(motion.domega_pip, inverse.domega_pip);
-  connect(motion.domega_dip, inverse.domega_dip);
-  connect(inverse.tau_mcp, finger.tau_mcp);
-  connect(inverse.tau_pip, finger.tau_pip);
-  connect(inverse.tau_dip, finger.tau_dip);
-  connect(load.F1x, finger.F1x);
-  connect(load.F1y, finger.F1y);
-  connect(load.F2x, finger.F2x);
-  connect(load.F2y, finger.F2y);
-  connect(load.F3x, finger.F3x);
-  connect(load.F3y, finger.F3y);
+  connect(motion.theta_mcp, inverse.theta_mcp)
+    annotation(Line(points={{-69,8},{-32,8}}, color={0,0,127}));
+  connect(motion.theta_pip, inverse.theta_pip)
+    annotation(Line(points={{-69,6},{-32,6}}, color={0,0,127}));
+  connect(motion.theta_dip, inverse.theta_dip)
+    annotation(Line(points={{-69,4},{-32,4}}, color={0,0,127}));
+  connect(motion.omega_mcp, inverse.omega_mcp)
+    annotation(Line(points={{-69,2},{-32,2}}, color={0,0,127}));
+  connect(motion.omega_pip, inverse.omega_pip)
+    annotation(Line(points={{-69,0},{-32,0}}, color={0,0,127}));
+  connect(motion.omega_dip, inverse.omega_dip)
+    annotation(Line(points={{-69,-2},{-32,-2}}, color={0,0,127}));
+  connect(motion.domega_mcp, inverse.domega_mcp)
+    annotation(Line(points={{-69,-4},{-32,-4}}, color={0,0,127}));
+  connect(motion.domega_pip, inverse.domega_pip)
+    annotation(Line(points={{-69,-6},{-32,-6}}, color={0,0,127}));
+  connect(motion.domega_dip, inverse.domega_dip)
+    annotation(Line(points={{-69,-8},{-32,-8}}, color={0,0,127}));
+  connect(inverse.tau_mcp, finger.tau_mcp)
+    annotation(Line(points={{-9,8},{88,8}}, color={0,0,127}));
+  connect(inverse.tau_pip, finger.tau_pip)
+    annotation(Line(points={{-9,6.9},{39.5,6.9},{39.5,6},{88,6}}, color={0,0,127}));
+  connect(inverse.tau_dip, finger.tau_dip)
+    annotation(Line(points={{-9,5.7},{39.5,5.7},{39.5,4},{88,4}}, color={0,0,127}));
+  connect(load.F1x, finger.F1x)
+    annotation(Line(points={{51,8},{69.5,8},{69.5,2},{88,2}}, color={0,0,127}));
+  connect(load.F1y, finger.F1y)
+    annotation(Line(points={{51,4.8},{69.5,4.8},{69.5,0},{88,0}}, color={0,0,127}));
+  connect(load.F2x, finger.F2x)
+    annotation(Line(points={{51,1.6},{69.5,1.6},{69.5,-2},{88,-2}}, color={0,0,127}));
+  connect(load.F2y, finger.F2y)
+    annotation(Line(points={{51,-1.6},{69.5,-1.6},{69.5,-4},{88,-4}}, color={0,0,127}));
+  connect(load.F3x, finger.F3x)
+    annotation(Line(points={{51,-4.8},{69.5,-4.8},{69.5,-6},{88,-6}}, color={0,0,127}));
+  connect(load.F3y, finger.F3y)
+    annotation(Line(points={{51,-8},{88,-8}}, color={0,0,127}));
   annotation(experiment(StartTime=0.0, StopTime=0.38314176245210724, Interval=0.001, Tolerance=1e-12),
+    Diagram(coordinateSystem(extent={{-100,-100},{130,100}})),
     Documentation(info="<html>
 <p>Forward dynamics driven by the no-load muscle torques: follows the motion law.</p>
 <p>The no-load test of Chen Chen et al. (2013), Section 6: the finger flexes from the extended position with the motion law theta_j = (D_j/2)(cos(pi time/t1) - 1), D = (85, 105, 70) deg (MCP, PIP, DIP), t1 = 10/26.1 s. The torques of the inverse dynamics drive the forward dynamics (no contact forces), whose joint angles then follow the motion law up to the integration error.</p>

@@ -7,16 +7,26 @@ model NoLoadInverseDynamics "Muscle torques of the no-load flexion (inverse dyna
   FingerSim.Dynamics.FingerInverseDynamics inverse "Inverse dynamics (no load) of the planar 3R index finger (Chen Chen et al. 2013, Section 5)"
     annotation(Placement(transformation(extent={{-30,-10},{-10,10}})));
 equation
-  connect(motion.theta_mcp, inverse.theta_mcp);
-  connect(motion.theta_pip, inverse.theta_pip);
-  connect(motion.theta_dip, inverse.theta_dip);
-  connect(motion.omega_mcp, inverse.omega_mcp);
-  connect(motion.omega_pip, inverse.omega_pip);
-  connect(motion.omega_dip, inverse.omega_dip);
-  connect(motion.domega_mcp, inverse.domega_mcp);
-  connect(motion.domega_pip, inverse.domega_pip);
-  connect(motion.domega_dip, inverse.domega_dip);
+  connect(motion.theta_mcp, inverse.theta_mcp)
+    annotation(Line(points={{-69,8},{-32,8}}, color={0,0,127}));
+  connect(motion.theta_pip, inverse.theta_pip)
+    annotation(Line(points={{-69,6},{-32,6}}, color={0,0,127}));
+  connect(motion.theta_dip, inverse.theta_dip)
+    annotation(Line(points={{-69,4},{-32,4}}, color={0,0,127}));
+  connect(motion.omega_mcp, inverse.omega_mcp)
+    annotation(Line(points={{-69,2},{-32,2}}, color={0,0,127}));
+  connect(motion.omega_pip, inverse.omega_pip)
+    annotation(Line(points={{-69,0},{-32,0}}, color={0,0,127}));
+  connect(motion.omega_dip, inverse.omega_dip)
+    annotation(Line(points={{-69,-2},{-32,-2}}, color={0,0,127}));
+  connect(motion.domega_mcp, inverse.domega_mcp)
+    annotation(Line(points={{-69,-4},{-32,-4}}, color={0,0,127}));
+  connect(motion.domega_pip, inverse.domega_pip)
+    annotation(Line(points={{-69,-6},{-32,-6}}, color={0,0,127}));
+  connect(motion.domega_dip, inverse.domega_dip)
+    annotation(Line(points={{-69,-8},{-32,-8}}, color={0,0,127}));
   annotation(experiment(StartTime=0.0, StopTime=0.38314176245210724, Interval=0.001, Tolerance=1e-12),
+    Diagram(coordinateSystem(extent={{-100,-100},{100,100}})),
     Documentation(info="<html>
 <p>Muscle torques of the no-load flexion (inverse dynamics driven by the motion law).</p>
 <p>The no-load test of Chen Chen et al. (2013), Section 6: the finger flexes from the extended position with the motion law theta_j = (D_j/2)(cos(pi time/t1) - 1), D = (85, 105, 70) deg (MCP, PIP, DIP), t1 = 10/26.1 s. The inverse dynamics gives the muscle torques and their stiffness, damping and dynamic parts.</p>

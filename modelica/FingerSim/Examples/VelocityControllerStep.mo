@@ -11,11 +11,16 @@ model VelocityControllerStep "VelocityController driven by a reference step (sam
   FingerSim.Actuators.DCMotor motor "Permanent-magnet DC gear-motor (micro coreless motor with planetary gearhead)"
     annotation(Placement(transformation(extent={{90,-10},{110,10}})));
 equation
-  connect(signals.reference, controller.reference);
-  connect(signals.measurement, controller.measurement);
-  connect(controller.command, motor.voltage);
-  connect(load.tau_load, motor.tau_load);
+  connect(signals.reference, controller.reference)
+    annotation(Line(points={{-69,8},{-32,8}}, color={0,0,127}));
+  connect(signals.measurement, controller.measurement)
+    annotation(Line(points={{-69,-8},{-32,-8}}, color={0,0,127}));
+  connect(controller.command, motor.voltage)
+    annotation(Line(points={{-9,0},{39.5,0},{39.5,8},{88,8}}, color={0,0,127}));
+  connect(load.tau_load, motor.tau_load)
+    annotation(Line(points={{51,0},{69.5,0},{69.5,-8},{88,-8}}, color={0,0,127}));
   annotation(experiment(StartTime=0.0, StopTime=0.3, Interval=0.001, Tolerance=1e-10),
+    Diagram(coordinateSystem(extent={{-100,-100},{130,100}})),
     Documentation(info="<html>
 <p>VelocityController driven by a reference step (sampled-data semantics).</p>
 <p>The sampled controller VelocityController (sample period 0.001 s) driven by a reference step and a measurement that lags it and settles at half of it: the integral of the error grows, the command saturates and the anti-windup holds the integrator. The run checks the sampled semantics of the generated when-clause against fingersim (the value at a sample instant is the one before the update, the left limit here). The command drives DCMotor.voltage (open loop: the measurement is the signal above), so the continuous states integrate the command held between samples, which checks the intervals as well.</p>

@@ -54,7 +54,8 @@ from ...units import UNITS
 from .expressions import (MODELICA_KEYWORDS, ExpressionPrinter, ModelicaExportError, _MUL, _num,
                           _string)
 
-__all__ = ["block_text", "implicit_form", "residual_unit", "PACKAGE", "HEADER", "QUANTITIES"]
+__all__ = ["block_text", "implicit_form", "residual_unit", "port_position", "PACKAGE", "HEADER",
+           "QUANTITIES"]
 
 PACKAGE = "FingerSim"
 
@@ -202,12 +203,54 @@ _ICON = ('Icon(coordinateSystem(extent={{-100,-100},{100,100}}), graphics={Recta
          'textColor={0,0,255})})')
 
 
-def _placement(k, n, side):
-    """Placement of connector k of n on the left (inputs) or the right (outputs) of the icon."""
+def _port_extent(k, n, side):
+    """Icon extent (x0, y0, x1, y1) of connector k of n on the left (inputs) or the right
+    (outputs) of the block's icon."""
     y = 0 if n == 1 else round(80 - 160 * k / (n - 1))
     h = 10 if n < 10 else max(2, round(80 / (n - 1)))
     x0, x1 = (-140, -100) if side == "left" else (100, 120)
-    return f"annotation(Placement(transformation(extent={{{{{x0},{y - h}}},{{{x1},{y + h}}}}})))"
+    return x0, y - h, x1, y + h
+
+
+def _placement(k, n, side):
+    """Placement annotation of connector k of n (see :func:`_port_extent`)."""
+    x0, y0, x1, y1 = _port_extent(k, n, side)
+    return f"annotation(Placement(transformation(extent={{{{{x0},{y0}}},{{{x1},{y1}}}}})))"
+
+
+def _output_ports(model):
+    """The block's output connectors in icon order: output states, output discrete states,
+    outputs; a manifold-form block adds its constraint-drift output last (not listed)."""
+    return ([v for v in model.states if v.output] + [v for v in model.discretes if v.output]
+            + list(model.outputs))
+
+
+def port_position(model, port):
+    """Centre ``(x, y)`` of connector ``port`` in the icon coordinates of ``model``'s block.
+
+    Parameters
+    ----------
+    model : fingersim.model.Model
+        The block's model.
+    port : str
+        An input or output name of the model (an output that is not a model output is the
+        constraint-drift output of a manifold-form block).
+
+    Returns
+    -------
+    tuple of float
+        Inputs sit on the left edge, outputs on the right edge, as the block's Placement
+        annotations put them.
+    """
+    ins = [v.name for v in model.inputs]
+    if port in ins:
+        x0, y0, x1, y1 = _port_extent(ins.index(port), len(ins), "left")
+    else:
+        outs = [v.name for v in _output_ports(model)]
+        n_out = len(outs) + (1 if implicit_form(model) == "manifold" else 0)
+        k = outs.index(port) if port in outs else n_out - 1
+        x0, y0, x1, y1 = _port_extent(k, n_out, "right")
+    return (x0 + x1) / 2, (y0 + y1) / 2
 
 
 def block_text(model, class_path):
@@ -313,7 +356,7 @@ def block_text(model, class_path):
         P(f"  {PACKAGE}.Interfaces.RealInput {v.name}{_attrs(v, [f'start={_num(v.start)}'])} "
           f"{_string(v.description)}")
         P(f"    {_placement(k, len(ins), 'left')};")
-    outs = [v for v in states if v.output] + [v for v in discretes if v.output] + list(outputs)
+    outs = _output_ports(model)
     n_out = len(outs) + (1 if form == "manifold" else 0)
     init_eqs = []
 

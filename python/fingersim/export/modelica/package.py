@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ... import __version__
-from .blocks import HEADER, PACKAGE, _html_table, _sample_parameter_names, block_text
+from .blocks import HEADER, PACKAGE, _html_table, _sample_parameter_names, block_text, port_position
 from .expressions import _num, _string
 
 __all__ = ["example_text", "package_files", "write_package", "Layout", "DEFAULT_SUBPACKAGE",
@@ -59,19 +59,52 @@ def class_path(model_name, sub=DEFAULT_SUBPACKAGE):
     """The Modelica class path of a block in sub-package ``sub``."""
     return f"{PACKAGE}.{sub}.{model_name}"
 
+#: diagram layout of the examples: components in a row, in signal-flow order, each placed as a
+#: square of side _COMPONENT_SIZE (icon coordinates -100..100 scaled by _COMPONENT_SIZE / 200)
+_COMPONENT_SIZE = 20
+_COMPONENT_PITCH = 60
+_FIRST_X = -80
+
+
+def _coord(v):
+    return f"{round(v, 1):g}"
+
+
+def _connection_line(src, dst, centre, models):
+    """Line annotation of ``connect(src, dst)``: from the output connector's centre to the
+    input connector's centre, routed horizontally - vertically - horizontally."""
+    scale = _COMPONENT_SIZE / 200
+
+    def point(ref):
+        inst, port = ref.split(".", 1)
+        px, py = port_position(models[inst], port)
+        return centre[inst] + scale * px, scale * py
+
+    (x0, y0), (x1, y1) = point(src), point(dst)
+    xm = (x0 + x1) / 2
+    pts = [(x0, y0), (xm, y0), (xm, y1), (x1, y1)] if y0 != y1 else [(x0, y0), (x1, y1)]
+    text = ",".join(f"{{{_coord(x)},{_coord(y)}}}" for x, y in pts)
+    return f"annotation(Line(points={{{text}}}, color={{0,0,127}}))"
+
+
 def example_text(ex):
     """The Modelica text of an example model."""
     L = [HEADER + f"within {PACKAGE}.Examples;", f"model {ex.name} {_string(ex.description)}"]
+    centre, models = {}, dict(ex.components)
+    half = _COMPONENT_SIZE // 2
     for k, (inst, m) in enumerate(ex.components):
-        x = -80 + 60 * k
+        x = _FIRST_X + _COMPONENT_PITCH * k
+        centre[inst] = x
         mod = ""
         if m.discretes and ex.start_time != m.start_time:   # fingersim samples from the start time
             mod = f"({_sample_parameter_names(m)[1]} = {_num(ex.start_time)})"
         L.append(f"  {ex.paths[inst]} {inst}{mod} {_string(m.description)}")
-        L.append(f"    annotation(Placement(transformation(extent={{{{{x - 10},-10}},{{{x + 10},10}}}})));")
+        L.append(f"    annotation(Placement(transformation(extent={{{{{x - half},-{half}}},{{{x + half},{half}}}}})));")
     L.append("equation")
     for dst, src in ex.connections.items():
-        L.append(f"  connect({src}, {dst});")
+        L.append(f"  connect({src}, {dst})")
+        L.append(f"    {_connection_line(src, dst, centre, models)};")
+    right = max(100, max(centre.values()) + half + 20)
     rows = []
     for inst, m in ex.components:
         rows.append((inst, ex.paths[inst], m.description))
@@ -81,6 +114,7 @@ def example_text(ex):
             + _html_table(rows, ("instance", "class", "description")) + "\n</html>")
     L.append(f"  annotation(experiment(StartTime={_num(ex.start_time)}, StopTime={_num(ex.stop_time)}, "
              f"Interval={_num(ex.interval)}, Tolerance={_num(ex.tolerance)}),")
+    L.append(f"    Diagram(coordinateSystem(extent={{{{-100,-100}},{{{right},100}}}})),")
     L.append(f"    Documentation(info={_string(info)}));")
     L.append(f"end {ex.name};")
     return "\n".join(L) + "\n"
