@@ -3,13 +3,23 @@
 from __future__ import annotations
 
 import argparse
+<<<<<<< HEAD
+=======
+import functools
+import importlib.util
+>>>>>>> 09fd9d0 (Sweeps on dask.distributed (issue 13 goal 5): fingersim.sweep (run_sweep: serial, a LocalCluster by default or an existing scheduler tcp://HOST:PORT; FMUs shipped to the workers as bytes; results.csv appended and fsynced per task, series per task, sweep.json manifest; a killed or interrupted sweep resumes without recomputing; progress bar only on a terminal), the fast runner fingersim.cosim.simulate_cs (inputs on the communication grid, direct FMI calls, FMU libraries kept loaded between runs), fingersim.population (the population sweep's tasks, fmpy comparison, task_cpu_comparison, sweep_benchmark), `fingersim sweep grid|population`; dask[distributed] dependency; tests (kill/resume, SIGINT on a LocalCluster, dask scheduler + 2 workers on loopback, TTY progress, exit 2 on mistakes))
 import sys
 import time
 from pathlib import Path
 
 from fmpy.validation import validate_fmu
 
+<<<<<<< HEAD
 from . import catalog, runner
+=======
+from . import catalog, population, sweep
+from .cosim.single import fmu_description
+>>>>>>> 09fd9d0 (Sweeps on dask.distributed (issue 13 goal 5): fingersim.sweep (run_sweep: serial, a LocalCluster by default or an existing scheduler tcp://HOST:PORT; FMUs shipped to the workers as bytes; results.csv appended and fsynced per task, series per task, sweep.json manifest; a killed or interrupted sweep resumes without recomputing; progress bar only on a terminal), the fast runner fingersim.cosim.simulate_cs (inputs on the communication grid, direct FMI calls, FMU libraries kept loaded between runs), fingersim.population (the population sweep's tasks, fmpy comparison, task_cpu_comparison, sweep_benchmark), `fingersim sweep grid|population`; dask[distributed] dependency; tests (kill/resume, SIGINT on a LocalCluster, dask scheduler + 2 workers on loopback, TTY progress, exit 2 on mistakes))
 from .errors import FingersimError, UserError
 from .export.fmu.builder import PLATFORMS, build_fmu
 from .export.fmu.docs import interface_markdown
@@ -119,6 +129,49 @@ def cmd_all(args):
     return cmd_study(argparse.Namespace(name="all", out=out / "results", fmu_dir=fmu_dir))
 
 
+def _assignments(items, what, parse):
+    out = {}
+    for item in items or ():
+        name, eq, value = item.partition("=")
+        if not eq or not name.strip():
+            raise UserError(f"{what} {item!r}: write NAME=VALUE")
+        out[name.strip()] = parse(value)
+    return out
+
+
+def _sweep_summary(name, res):
+    _progress(f"sweep {name}: {len(res.ids)} tasks, {res.computed} computed, {res.reused} reused from "
+              f"{res.out_dir} ({res.scheduler}, {res.workers} worker(s), {res.wall_s:.1f} s)")
+
+
+def cmd_sweep(args):
+    if args.kind == "population":
+        pcts = [int(p) if p == int(p) else p for p in sweep.parse_values(args.percentiles)]
+        res = population.run_population_sweep(args.out, fmu_dir=args.fmu_dir, scheduler=args.scheduler,
+                                              workers=args.workers, percentiles=pcts,
+                                              subjects_per_sex=args.subjects_per_sex, restart=args.restart,
+                                              fmi_version=args.fmi)
+        for name, r in res.items():
+            _sweep_summary(name, r)
+        return 0
+    axes = _assignments(args.param, "--param", sweep.parse_values)
+    if not axes:
+        raise UserError("give at least one --param NAME=VALUES")
+    fixed = _assignments(args.set, "--set", lambda v: sweep.parse_values(v)[0])
+    desc = fmu_description(args.fmu)
+    names = list(axes) + list(fixed) + list(args.output or [])
+    for n in names:
+        desc.variable(n)
+    desc.with_start_values({**fixed, **{k: v[0] for k, v in axes.items()}})   # settable, finite
+    task = functools.partial(sweep.fmu_grid_task, stop_time=args.stop, step=args.step,
+                             outputs=list(args.output) if args.output else None, start_values=fixed,
+                             series=not args.no_series)
+    res = sweep.run_sweep(task, sweep.grid(**axes), args.out, fmus={"fmu": args.fmu}, scheduler=args.scheduler,
+                          workers=args.workers, restart=args.restart)
+    _sweep_summary("grid", res)
+    return 0
+
+
 def parser():
     p = argparse.ArgumentParser(prog="fingersim", description=__doc__.splitlines()[0] if __doc__ else None)
     sub = p.add_subparsers(dest="command", required=True)
@@ -141,8 +194,39 @@ def parser():
     s.add_argument("--fmu-dir", default="fmu")
     a = sub.add_parser("all", help="build the FMUs, regenerate the Modelica package, validate, "
                                    "run every study (what `make demo` runs)")
+<<<<<<< HEAD
     a.add_argument("--out", default=".", help="folder that receives fmu/, modelica/ and results/ "
                                                "(default the current directory)")
+=======
+    a.add_argument("--results", default="results")
+    a.add_argument("--fmu-dir", default="fmu")
+    a.add_argument("--modelica-out", default="modelica", help="folder that receives FingerSim/")
+    sw = sub.add_parser("sweep", help="run a sweep of FMU runs on dask.distributed, written per task "
+                                      "into --out (rerun to resume)")
+    swk = sw.add_subparsers(dest="kind", required=True)
+    g = swk.add_parser("grid", help="every combination of start values over one Co-Simulation FMU")
+    g.add_argument("fmu", help="the .fmu file (FMI 2 or 3, Co-Simulation)")
+    g.add_argument("--param", action="append", metavar="NAME=VALUES",
+                   help="a swept start value: a,b,c or start:stop:count (repeatable)")
+    g.add_argument("--set", action="append", metavar="NAME=VALUE", help="a start value common to every task")
+    g.add_argument("--stop", type=float, required=True, help="stop time (s), from 0")
+    g.add_argument("--step", type=float, required=True, help="communication step (s)")
+    g.add_argument("--output", action="append", metavar="NAME", help="variable to record (default every output)")
+    g.add_argument("--no-series", action="store_true", help="write the per-task summaries only")
+    pop = swk.add_parser("population", help="the population sweep: the linkage and the no-load test over "
+                                            "DIN 33402-2 hands (fingersim.population)")
+    pop.add_argument("--fmu-dir", default="fmu")
+    pop.add_argument("--percentiles", default="5,25,50,75,95")
+    pop.add_argument("--subjects-per-sex", type=int, help="only the first subjects of Table 9 per sex")
+    pop.add_argument("--fmi", type=int, choices=(2, 3), default=3, help="FMI version of the FMUs (default 3)")
+    for q in (g, pop):
+        q.add_argument("--out", required=True, help="the sweep's folder (rerun into it to resume)")
+        q.add_argument("--scheduler", default=None,
+                       help="'local' (default: a LocalCluster), 'serial' (this process), or the address of "
+                            "a running dask scheduler, tcp://HOST:PORT")
+        q.add_argument("--workers", type=int, help="worker processes of the LocalCluster (default: CPUs)")
+        q.add_argument("--restart", action="store_true", help="discard what --out holds")
+>>>>>>> 09fd9d0 (Sweeps on dask.distributed (issue 13 goal 5): fingersim.sweep (run_sweep: serial, a LocalCluster by default or an existing scheduler tcp://HOST:PORT; FMUs shipped to the workers as bytes; results.csv appended and fsynced per task, series per task, sweep.json manifest; a killed or interrupted sweep resumes without recomputing; progress bar only on a terminal), the fast runner fingersim.cosim.simulate_cs (inputs on the communication grid, direct FMI calls, FMU libraries kept loaded between runs), fingersim.population (the population sweep's tasks, fmpy comparison, task_cpu_comparison, sweep_benchmark), `fingersim sweep grid|population`; dask[distributed] dependency; tests (kill/resume, SIGINT on a LocalCluster, dask scheduler + 2 workers on loopback, TTY progress, exit 2 on mistakes))
     return p
 
 
@@ -151,7 +235,7 @@ def main(argv=None):
     if getattr(args, "fmi", 1) is None:
         args.fmi = [2, 3]
     handlers = {"build": cmd_build, "validate": cmd_validate, "study": cmd_study, "all": cmd_all,
-                "modelica": cmd_modelica}
+                "modelica": cmd_modelica, "sweep": cmd_sweep}
     try:
         return handlers[args.command](args)
     except FingersimError as e:

@@ -73,7 +73,7 @@ class _FMU:
     def __init__(self, name, path, start_values):
         self.name = name
         self.path = os.fspath(path)
-        if not os.path.isfile(self.path):
+        if not (os.path.isfile(self.path) or os.path.isfile(os.path.join(self.path, "modelDescription.xml"))):
             raise CosimError(f"{name}: no FMU at {self.path}")
         try:
             md = read_model_description(self.path, validate=False)
@@ -98,19 +98,38 @@ class _FMU:
             if u.dependencies is not None:
                 self.feedthrough[u.variable.name] = {d.name for d in u.dependencies
                                                      if d.causality == "input"}
-        self.start_values = {}
+        self.start_values = self._checked_start_values(start_values)
+        # loaded FMU libraries without an instance, reused by the next run (fmpy's loading
+        # inspects every FMI function: it costs more than a short run); unloaded with the FMU
+        self._pool = []
+        self._unload = weakref.finalize(self, _unload_libraries, self._pool)
+        if os.path.isdir(self.path):       # an extracted FMU is used in place
+            self.unzipdir = self.path
+        else:
+            self.tmp = tempfile.mkdtemp(prefix=f"fingersim_cosim_{name}_")
+            self._cleanup = weakref.finalize(self, shutil.rmtree, self.tmp, True)
+            self.unzipdir = extract(self.path, self.tmp)
+
+    def _checked_start_values(self, start_values):
+        out = {}
         for k, v in (start_values or {}).items():
             var = self.variable(k)
             if (var.causality not in ("parameter", "input") and var.initial != "exact") \
                     or var.variability == "constant":
                 raise UnknownVariableError(
-                    f"{name}: cannot set a start value for {k!r} (causality {var.causality}, "
+                    f"{self.name}: cannot set a start value for {k!r} (causality {var.causality}, "
                     f"variability {var.variability}, initial {var.initial}); start values go to "
                     "parameters, inputs and variables with initial=\"exact\" (the states)")
-            self.start_values[k] = _finite(v, f"start value of {name}.{k}")
-        self.tmp = tempfile.mkdtemp(prefix=f"fingersim_cosim_{name}_")
-        self._cleanup = weakref.finalize(self, shutil.rmtree, self.tmp, True)
-        self.unzipdir = extract(self.path, self.tmp)
+            out[k] = _finite(v, f"start value of {self.name}.{k}")
+        return out
+
+    def with_start_values(self, start_values):
+        """The same FMU (description and extracted files shared) with other start values."""
+        other = object.__new__(type(self))
+        other.__dict__.update(self.__dict__)
+        other._origin = self             # keeps the extracted files alive
+        other.start_values = other._checked_start_values(start_values)
+        return other
 
     # ---------------------------------------------------------------- names
     def describe(self):
@@ -151,6 +170,14 @@ class _FMU:
             return float(s) if s is not None else 0.0
         except (TypeError, ValueError):
             return 0.0
+
+
+def _unload_libraries(pool):
+    while pool:
+        try:
+            pool.pop().freeLibrary()
+        except OSError:
+            pass
 
 
 class _Block:
@@ -245,21 +272,28 @@ class _Instance:
         kw = dict(guid=md.guid, unzipDirectory=comp.unzipdir,
                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=comp.name)
         self.fmu = None
+        self._fatal = False
         cats = [c.name for c in md.logCategories
                 if any(w in c.name.lower() for w in ("error", "discard", "warning", "fatal"))]
+        pool = comp._pool
         if comp.version == 2:
             self._t = fmi2
-            fmu = fmi2.FMU2Slave(**kw)
+            fmu = pool.pop() if pool else fmi2.FMU2Slave(**kw)
             cb = fmi2_callbacks(self._sink)
             self._cb = cb
-            self._instantiate(lambda: fmu.instantiate(callbacks=cb, loggingOn=True))
+            start = lambda: fmu.instantiate(callbacks=cb, loggingOn=True)  # noqa: E731
             self._vrtype, self._valtype = fmi2.fmi2ValueReference, fmi2.fmi2Real
         else:
             self._t = fmi3
-            fmu = fmi3.FMU3Slave(**kw)
+            fmu = pool.pop() if pool else fmi3.FMU3Slave(**kw)
             self._cb = self._log3
-            self._instantiate(lambda: fmu.instantiate(loggingOn=True, logMessage=self._log3))
+            start = lambda: fmu.instantiate(loggingOn=True, logMessage=self._log3)  # noqa: E731
             self._vrtype, self._valtype = fmi3.fmi3ValueReference, fmi3.fmi3Float64
+        try:
+            self._instantiate(start)
+        except FMUError:
+            pool.append(fmu)
+            raise
         self.fmu = fmu
         if cats:
             try:
@@ -280,6 +314,7 @@ class _Instance:
         try:
             return fn(*args)
         except FMICallException as e:
+            self._fatal = self._fatal or e.status >= 4
             labels = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
             status = labels[e.status] if 0 <= e.status < len(labels) else str(e.status)
             raise FMUError(f"{self.comp.name}: {e.function} returned {status}"
@@ -308,14 +343,44 @@ class _Instance:
         checks the returned status itself (:meth:`fail`), bypassing fmpy's
         Python wrappers.
         """
+        return self.raw_of(self.fmu, name)
+
+    def raw_of(self, fmu, name):
         prefix = "fmi2" if self.comp.version == 2 else "fmi3"
-        return getattr(self.fmu.dll, prefix + name), prefix + name
+        return getattr(fmu.dll, prefix + name), prefix + name
 
     def fail(self, function, status, t):
         """Raise the :class:`FMUError` of a call that returned ``status`` (> Warning)."""
+        self._fatal = self._fatal or status >= 4
         labels = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
         label = labels[status] if 0 <= status < len(labels) else str(status)
         raise FMUError(f"{self.comp.name}: {function} returned {label}{self._where(t)}{self._log_text()}")
+
+    def step_call(self):
+        """A call ``do(t, h)`` doing one communication step from ``t`` (status checked; an FMI 3
+        request to terminate the simulation is an :class:`FMUError`)."""
+        f, fname = self.raw("DoStep")
+        comp, fail = self.fmu.component, self.fail
+        if self.comp.version == 2:
+            def do(t, h):
+                st = f(comp, t, h, 1)
+                if st > 1:
+                    fail(fname, st, t)
+        else:
+            fmi3_ = self._t
+            flags = tuple(fmi3_.fmi3Boolean() for _ in range(3)) + (fmi3_.fmi3Float64(),)
+            refs = tuple(ctypes.byref(o) for o in flags)
+            term = flags[1]
+
+            def do(t, h):
+                st = f(comp, t, h, True, *refs)
+                if st > 1:
+                    fail(fname, st, t)
+                if term.value:
+                    raise FMUError(f"{self.comp.name}: doStep at t = {t:.9g} asked to terminate "
+                                   f"the simulation{self._log_text()}")
+            do.keep = flags
+        return do
 
     def value_refs(self, vrs):
         return (self._vrtype * len(vrs))(*vrs)
@@ -364,11 +429,17 @@ class _Instance:
             self.fmu.terminate()
         except (FMICallException, OSError):
             pass
+        fmu, self.fmu = self.fmu, None
         try:
-            self.fmu.freeInstance()
-        except (FMICallException, OSError):
+            free, _ = self.raw_of(fmu, "FreeInstance")
+            free(fmu.component)
+        except OSError:
             pass
-        self.fmu = None
+        fmu.component = None
+        if self._fatal:     # Fatal: the library's state is not to be trusted any more
+            fmu.freeLibrary()
+        else:
+            self.comp._pool.append(fmu)
 
 
 # ============================================================================ the system
@@ -824,19 +895,6 @@ class _Plan:
             name = next(n for n, k in self.slot.items() if k == src)
         raise NonFiniteError(f"{name} = {sig[bad]} at t = {t:.9g}")
 
-    def _steppers(self):
-        """One ``(doStep, component, inst, terminate flag)`` per FMU, in system order."""
-        out = []
-        for inst in self.insts.values():
-            f, fname = inst.raw("DoStep")
-            if inst.comp.version == 2:
-                flags = None
-            else:
-                fmi3 = inst._t
-                flags = tuple(fmi3.fmi3Boolean() for _ in range(3)) + (fmi3.fmi3Float64(),)
-            out.append((f, fname, inst.fmu.component, inst, flags))
-        return out
-
     def loop(self, start, h, nsteps, progress):
         cv, sig, actions = self.cv, self.sig, self.actions
         nrec = self.nrec
@@ -846,9 +904,7 @@ class _Plan:
         memmove, isfinite = ctypes.memmove, math.isfinite
         whole = memoryview(sig)
         holds = self.holds
-        steps2 = [(f, fname, comp, inst) for f, fname, comp, inst, fl in self._steppers() if fl is None]
-        steps3 = [(f, fname, comp, inst, fl[1], tuple(ctypes.byref(o) for o in fl))
-                  for f, fname, comp, inst, fl in self._steppers() if fl is not None]
+        steppers = [inst.step_call() for inst in self.insts.values()]
         block_steps = [(c.step, self.block_in[c.name]) for c in self.blocks if c.step is not None]
 
         bar = None
@@ -867,17 +923,8 @@ class _Plan:
                     cv[d] = cv[s]
                 if k == nsteps:
                     break
-                for f, fname, comp, inst in steps2:
-                    st = f(comp, t, h, 1)
-                    if st > 1:
-                        inst.fail(fname, st, t)
-                for f, fname, comp, inst, term, refs in steps3:
-                    st = f(comp, t, h, True, *refs)
-                    if st > 1:
-                        inst.fail(fname, st, t)
-                    if term.value:
-                        raise FMUError(f"{inst.comp.name}: doStep at t = {t:.9g} asked to terminate "
-                                       f"the simulation{inst._log_text()}")
+                for do in steppers:
+                    do(t, h)
                 for stepf, ins in block_steps:
                     try:
                         stepf(t, h, {i: cv[s] for i, s in ins})
