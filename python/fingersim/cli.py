@@ -3,23 +3,15 @@
 from __future__ import annotations
 
 import argparse
-<<<<<<< HEAD
-=======
 import functools
-import importlib.util
->>>>>>> 09fd9d0 (Sweeps on dask.distributed (issue 13 goal 5): fingersim.sweep (run_sweep: serial, a LocalCluster by default or an existing scheduler tcp://HOST:PORT; FMUs shipped to the workers as bytes; results.csv appended and fsynced per task, series per task, sweep.json manifest; a killed or interrupted sweep resumes without recomputing; progress bar only on a terminal), the fast runner fingersim.cosim.simulate_cs (inputs on the communication grid, direct FMI calls, FMU libraries kept loaded between runs), fingersim.population (the population sweep's tasks, fmpy comparison, task_cpu_comparison, sweep_benchmark), `fingersim sweep grid|population`; dask[distributed] dependency; tests (kill/resume, SIGINT on a LocalCluster, dask scheduler + 2 workers on loopback, TTY progress, exit 2 on mistakes))
 import sys
 import time
 from pathlib import Path
 
 from fmpy.validation import validate_fmu
 
-<<<<<<< HEAD
-from . import catalog, runner
-=======
-from . import catalog, population, sweep
+from . import catalog, population, runner, sweep
 from .cosim.single import fmu_description
->>>>>>> 09fd9d0 (Sweeps on dask.distributed (issue 13 goal 5): fingersim.sweep (run_sweep: serial, a LocalCluster by default or an existing scheduler tcp://HOST:PORT; FMUs shipped to the workers as bytes; results.csv appended and fsynced per task, series per task, sweep.json manifest; a killed or interrupted sweep resumes without recomputing; progress bar only on a terminal), the fast runner fingersim.cosim.simulate_cs (inputs on the communication grid, direct FMI calls, FMU libraries kept loaded between runs), fingersim.population (the population sweep's tasks, fmpy comparison, task_cpu_comparison, sweep_benchmark), `fingersim sweep grid|population`; dask[distributed] dependency; tests (kill/resume, SIGINT on a LocalCluster, dask scheduler + 2 workers on loopback, TTY progress, exit 2 on mistakes))
 from .errors import FingersimError, UserError
 from .export.fmu.builder import PLATFORMS, build_fmu
 from .export.fmu.docs import interface_markdown
@@ -194,13 +186,8 @@ def parser():
     s.add_argument("--fmu-dir", default="fmu")
     a = sub.add_parser("all", help="build the FMUs, regenerate the Modelica package, validate, "
                                    "run every study (what `make demo` runs)")
-<<<<<<< HEAD
     a.add_argument("--out", default=".", help="folder that receives fmu/, modelica/ and results/ "
                                                "(default the current directory)")
-=======
-    a.add_argument("--results", default="results")
-    a.add_argument("--fmu-dir", default="fmu")
-    a.add_argument("--modelica-out", default="modelica", help="folder that receives FingerSim/")
     sw = sub.add_parser("sweep", help="run a sweep of FMU runs on dask.distributed, written per task "
                                       "into --out (rerun to resume)")
     swk = sw.add_subparsers(dest="kind", required=True)
@@ -226,7 +213,6 @@ def parser():
                             "a running dask scheduler, tcp://HOST:PORT")
         q.add_argument("--workers", type=int, help="worker processes of the LocalCluster (default: CPUs)")
         q.add_argument("--restart", action="store_true", help="discard what --out holds")
->>>>>>> 09fd9d0 (Sweeps on dask.distributed (issue 13 goal 5): fingersim.sweep (run_sweep: serial, a LocalCluster by default or an existing scheduler tcp://HOST:PORT; FMUs shipped to the workers as bytes; results.csv appended and fsynced per task, series per task, sweep.json manifest; a killed or interrupted sweep resumes without recomputing; progress bar only on a terminal), the fast runner fingersim.cosim.simulate_cs (inputs on the communication grid, direct FMI calls, FMU libraries kept loaded between runs), fingersim.population (the population sweep's tasks, fmpy comparison, task_cpu_comparison, sweep_benchmark), `fingersim sweep grid|population`; dask[distributed] dependency; tests (kill/resume, SIGINT on a LocalCluster, dask scheduler + 2 workers on loopback, TTY progress, exit 2 on mistakes))
     return p
 
 

@@ -149,7 +149,8 @@ def _scalar(v, what):
 
 
 def task_id(params):
-    """The id of a task: ``params["id"]`` if given, else a digest of the parameters.
+    """The id of a task: ``params["id"]`` if given, else ``name=value`` pairs joined by ``_``
+    (a digest of the parameters when that would be long).
 
     Parameters
     ----------
@@ -161,6 +162,9 @@ def task_id(params):
     """
     if "id" in params:
         return str(params["id"])
+    readable = "_".join(f"{k}={_fmt(v)}" for k, v in params.items())
+    if len(readable) <= 80 and all(c.isalnum() or c in "-_.=+" for c in readable):
+        return readable
     text = json.dumps(params, sort_keys=True, separators=(",", ":"))
     return "t" + hashlib.sha1(text.encode()).hexdigest()[:16]
 
@@ -335,7 +339,7 @@ class _Store:
         return d
 
     def series_path(self, tid):
-        safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in tid)
+        safe = "".join(c if c.isalnum() or c in "-_.=+" else "_" for c in tid)
         if safe != tid or len(safe) > 100:
             safe = "t" + hashlib.sha1(tid.encode()).hexdigest()[:16]
         return self.series_dir / f"{safe}.csv"

@@ -407,6 +407,30 @@ class _Instance:
         do.keep = (vr, buf, view)
         return do
 
+    def values_call_at(self, what, vrs):
+        """Like :meth:`values_call`, but ``do(t, address)`` takes the address of the values
+        (an ``int``: e.g. a row of a preallocated array), so that no copy is needed."""
+        vr = self.value_refs(vrs)
+        n = len(vrs)
+        f, fname = self.raw(what + ("Real" if self.comp.version == 2 else "Float64"))
+        extra = () if self.comp.version == 2 else (ctypes.c_size_t,)
+        proto = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t,
+                                 ctypes.c_void_p, *extra)
+        g = proto(ctypes.cast(f, ctypes.c_void_p).value)     # the same C function, values by address
+        comp, fail = self.fmu.component, self.fail
+        if self.comp.version == 2:
+            def do(t, at):
+                st = g(comp, vr, n, at)
+                if st > 1:
+                    fail(fname, st, t)
+        else:
+            def do(t, at):
+                st = g(comp, vr, n, at, n)
+                if st > 1:
+                    fail(fname, st, t)
+        do.keep = (vr, f, self.fmu)
+        return do
+
     # ---------------------------------------------------------------- lifecycle
     def initialize(self, start, stop):
         comp, fmu = self.comp, self.fmu

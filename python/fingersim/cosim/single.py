@@ -11,7 +11,6 @@ worker read and unzip each FMU once.
 
 from __future__ import annotations
 
-import ctypes
 import os
 from collections import OrderedDict
 
@@ -131,24 +130,20 @@ def simulate_cs(path, stop_time, step, start_values=None, inputs=None, outputs=N
         comp.variable(name)
     in_names, u = _input_matrix(comp, inputs, nsteps + 1)
     rec = np.empty((nsteps + 1, len(out_names)))
-    ubuf, ybuf = np.empty(len(in_names)), np.empty(len(out_names))
     inst = _Instance(comp)
     try:
         inst.initialize(start, stop)
-        set_u = inst.values_call("Set", [comp.vars[n].valueReference for n in in_names], ubuf)
-        get_y = inst.values_call("Get", [comp.vars[n].valueReference for n in out_names], ybuf)
+        set_u = inst.values_call_at("Set", [comp.vars[n].valueReference for n in in_names])
+        get_y = inst.values_call_at("Get", [comp.vars[n].valueReference for n in out_names])
         do = inst.step_call()
-        memmove = ctypes.memmove
-        urow, yrow = ubuf.nbytes, ybuf.nbytes
-        u_at, ub_at, rec_at, yb_at = u.ctypes.data, ubuf.ctypes.data, rec.ctypes.data, ybuf.ctypes.data
+        urow, yrow = 8 * len(in_names), 8 * len(out_names)
+        u_at, rec_at = u.ctypes.data, rec.ctypes.data
         has_u = bool(in_names)
         for k in range(nsteps + 1):
             t = start + k * h
             if has_u:
-                memmove(ub_at, u_at + k * urow, urow)
-                set_u(t)
-            get_y(t)
-            memmove(rec_at + k * yrow, yb_at, yrow)
+                set_u(t, u_at + k * urow)
+            get_y(t, rec_at + k * yrow)
             if k < nsteps:
                 do(t, h)
     finally:
