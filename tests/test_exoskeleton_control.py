@@ -3,7 +3,8 @@
 The study runs one cycle of the fast no-load profile into a temporary folder
 (the claims it makes are checked from its metrics and recomputed from its
 CSVs); the controller FMU with feedforward is driven independently of the
-co-simulation and compared with the Python controller.
+co-simulation and compared with the Python controller. The study's SSP
+archives also run in libcosim and in an fmucontainer (issue 9).
 """
 
 import csv
@@ -11,12 +12,15 @@ import json
 import math
 from pathlib import Path
 
+import fmpy
 import numpy as np
 import pytest
 
+import test_interop as interop
 from fingersim import control as fc
 from fingersim import designs as presets
 from fingersim import noload
+from fingersim.cosim import ssp as ssp_mod
 from fingersim.runner import load_study, run_study
 
 #: these tests run a whole study
@@ -240,3 +244,65 @@ def test_time_varying_check_on_the_nonlinear_loop(study):
     assert "Time-varying check" in report and "frozen-pose linearisation" in report
     assert "exact discrete inverse" not in report
     assert "Design requirements of this project" in report
+
+
+# ------------------------------------------------------------------ the archives in other importers (issue 9)
+def _other_importers(mod, out, case, tmp_path):
+    """The case's own archive (ssp/<case>.ssp) run by libcosim and as an fmucontainer (fmpy
+    runs the container); rows 1..n of each (libcosim observes after each step)."""
+    arc = out / "ssp" / f"{case}.ssp"
+    _, stop, h = ssp_mod._experiment(arc)
+    rec = [f"{mod.FINGER}.omega_{j}" for j in JOINTS] + [f"{mod.LAW}.omega_{j}" for j in JOINTS] \
+        + [f"{mod.CTRL}.command_tau_{j}" for j in JOINTS]
+    rc, err, lc = interop.libcosim({"step": h, "stop": stop, "ssp": str(arc), "record": rec}, tmp_path)
+    assert rc == 0, err
+    cont = interop._container(arc, tmp_path / "container", h, ssp_mod.bound_start_values(arc))
+    fc_ = fmpy.simulate_fmu(str(cont), stop_time=stop, step_size=h, output_interval=h, output=rec)
+    n = len(lc["time"]) - 1
+    assert len(fc_) >= n + 1
+    return ({k: np.asarray(lc[k][1:n + 1]) for k in rec}, {k: np.asarray(fc_[k][1:n + 1]) for k in rec},
+            lc["time"][1:n + 1])
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_study_archives_run_in_libcosim_and_fmucontainer(study, case, tmp_path):
+    """The study's own SSP archives in libcosim and in fmu-manipulation-toolbox's fmucontainer,
+    compared with the master's run (ssp_vs_master_<case>.csv, rows 1..n).
+
+    - The two importers couple the FMUs the same way (Jacobi: every input takes its source's
+      value after the previous step): they agree to 1e-10 of each signal's range (libcosim
+      passes doStep the step as a difference of integer-nanosecond times, so the adaptive
+      finger integrator, rtol 1e-10, takes other internal steps).
+    - The ``feedback`` loop has no direct feedthrough on any connection, so the scheme does not
+      matter: the container gives the master's numbers bit for bit, libcosim to 1e-10 of the
+      range.
+    - With feedthrough on the loop (inverse-dynamics feedforward, reference-state feedback) the
+      Jacobi scheme delays it by a step, unlike the master; the runs then differ from the
+      master's by about 1e-2 of the range (printed), and the designed controller must still meet
+      the study's tracking claims (RMS and peak error per joint) in both importers.
+    """
+    mod, out, _, _ = study
+    lc, cont, t = _other_importers(mod, out, case, tmp_path)
+    master = _csv(out / f"ssp_vs_master_{case}.csv")
+    n = len(master["time_s"])
+    assert len(t) == n and np.allclose(t, master["time_s"], rtol=0, atol=1e-9)
+    between = max(interop.deviation(lc[k], cont[k]) for k in lc)
+    vs_master = {}
+    for name, run in (("libcosim", lc), ("fmucontainer", cont)):
+        vs_master[name] = max(interop.deviation(run[f"{mod.FINGER}.omega_{j}"], master[f"omega_{j}_master"])
+                              for j in JOINTS)
+    print(f"{case}: libcosim vs fmucontainer {between:.1e}; vs the master: libcosim "
+          f"{vs_master['libcosim']:.1e}, fmucontainer {vs_master['fmucontainer']:.1e} of the range")
+    assert between <= 1e-10
+    if case == "feedback":
+        for j in JOINTS:
+            np.testing.assert_array_equal(cont[f"{mod.FINGER}.omega_{j}"], master[f"omega_{j}_master"])
+            np.testing.assert_array_equal(cont[f"{mod.CTRL}.command_tau_{j}"], master[f"command_tau_{j}_master"])
+        assert vs_master["libcosim"] <= 1e-10
+    om_max = noload.omega_max(mod.CYCLES, mod.READING)
+    rms_lim, peak_lim = CLAIMS[case]
+    for run in (lc, cont):
+        stats = mod.error_stats(t, np.vstack([run[f"{mod.FINGER}.omega_{j}"] for j in JOINTS]),
+                                np.vstack([run[f"{mod.LAW}.omega_{j}"] for j in JOINTS]), om_max)
+        for j in JOINTS:
+            assert stats[j]["rms_pct"] <= rms_lim and stats[j]["peak_pct"] <= peak_lim, (case, j, stats[j])

@@ -156,6 +156,14 @@ COMPATIBILITY = (
      "its SSP reader ignores every ParameterBinding (without them the finger stays still); the "
      "test gives the archive's bindings (`fingersim.cosim.ssp.bound_start_values`) to the "
      "container as its start values"),
+    ("libcosim (libcosimpy 0.0.6) and `fmucontainer`", "2.0", "CS",
+     "the exoskeleton study's own SSP archives (four controller cases, the source, FingerDynamics and, "
+     "with feedforward, FingerInverseDynamics), against the master's run",
+     "the two importers agree to <= 5.7e-12 of the range; the feedback-only loop (no feedthrough on any "
+     "connection): container bitwise equal to the master, libcosim 5.7e-12; with feedthrough on the "
+     "loop 1.1e-2 to 1.7e-2 of the range (Jacobi coupling delays it by a step), the study's tracking "
+     "claims still met in both",
+     "both couple by Jacobi steps; the container is given the archive's bindings as start values"),
     ("FMPy 0.3.32 (`fingersim.cosim.run_ssp`)", "2.0", "CS",
      "the SSP archives (chain, loop, the exoskeleton study's)",
      "chain: bitwise equal to the master after the documented alignment",
