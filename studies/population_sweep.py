@@ -8,204 +8,94 @@
    position, velocity and acceleration scales with the size).
 2. The no-load test of Chen Chen et al. (2013) with the
    FingerInverseDynamics FMU (FMI 3 Co-Simulation, the motion law of
-   :mod:`fingersim.noload` as the input signal) for every sex x percentile
+   :mod:`fingersim.noload` as its inputs) for every sex x percentile
    (:func:`fingersim.anthropometry.finger_parameters`, index finger) x
    subject of that sex in Table 9 (each subject's own cycle count N), plus
    the Table 9 mean N per size and the Table 11 reference hand.
 3. FMU against CasADi (:func:`fingersim.noload.inverse_dynamics_along_law`)
    for a few hands.
 
-The cases are independent and run as ``dask.delayed`` tasks; the study runs
-them serially, with dask's threaded and with its multiprocessing scheduler,
-checks the three results are identical and reports the speed-up. Writes
-``report.md``, ``metrics.json``, CSVs and PNG figures to the output folder.
-Run with ``fingersim study population_sweep``.
+The cases are the tasks of :mod:`fingersim.population`, run by
+:func:`fingersim.sweep.run_sweep` through the fast FMU runner: serially and
+on a dask.distributed LocalCluster; the study checks both give the same
+numbers, reports the speed-up, the cost against the number of tasks
+(:func:`fingersim.population.sweep_benchmark`) and the CPU time of a task
+against fmpy's ``simulate_fmu`` (:func:`fingersim.population.task_cpu_comparison`).
+Writes ``report.md``, ``metrics.json``, the sweeps' folders, CSVs and PNG
+figures to the output folder. Run with ``fingersim study population_sweep``.
 """
 
 from __future__ import annotations
 
 import os
-import shutil
-import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from fingersim import anthropometry, noload
-from fingersim.data import read_table
-from fingersim.fmurun import fmu_path, run_fmu
+from fingersim import noload, population
+from fingersim.fmurun import fmu_path
 from fingersim.models import linkage
 from fingersim.models.finger_dynamics import JOINTS
+from fingersim.population import LINK_STEP, PERCENTILES, READINGS, SAMPLES, SEXES, INV_OUTPUTS, LINK_OUTPUTS
 from fingersim.results import write_rows as _write_rows
-from fingersim.timing import faster_sentence, load_average, machine_load, speedup_sentences
 from fingersim.runner import StudyResult
+from fingersim.simulate import simulate
+from fingersim.sweep import META_COLUMNS
+from fingersim.timing import faster_sentence, load_average, machine_load, speedup_sentences
 
-PERCENTILES = (5, 25, 50, 75, 95)
-SEXES = (("M", "men"), ("F", "women"))
-#: samples per cycle of the inverse dynamics (as in the finger_dynamics study and noload)
-SAMPLES = 4000
-#: communication step of the linkage run, s
-LINK_STEP = 1e-3
 #: FMI version and interface used for the sweep
 FMI_VERSION = 3
 INTERFACE = "CoSimulation"
 #: the no-load reading for the torques and powers (the paper's, see fingersim.noload) and for the speeds
-READING_DYN = "A"
-READING_SPEED = "B"
-LINK_OUTPUTS = ("alpha", "X1", "Y1", "X2", "Y2", "X3", "Y3", "Vx1", "Vy1", "Vx2", "Vy2", "Vx3", "Vy3",
-                "Ax1", "Ay1", "Ax2", "Ay2", "Ax3", "Ay3", "V3", "A3", "J3x", "J3y")
+READING_DYN, READING_SPEED = READINGS
 LENGTH_OUTPUTS = LINK_OUTPUTS[1:]   # every output but the crank angle scales with the size
-PARTS = ("tau", "tau_k", "tau_c", "tau_d", "P")
-INV_OUTPUTS = [f"{p}_{j}" for p in PARTS for j in JOINTS]
 #: the per-case scalar results of the no-load test that the distribution tables summarise
 DIST_KEYS = ([f"peak_tau_{j}_N_mm" for j in JOINTS] + [f"peak_tau_{j}_pct_hasser" for j in JOINTS]
              + [f"mean_P_{j}_W" for j in JOINTS] + ["mean_power_W"] + [f"max_P_{j}_W" for j in JOINTS]
              + [f"omega_max_{j}_rad_s" for j in JOINTS])
+#: the ways the sweep is run and timed: serially in this process, on a LocalCluster
+SCHEDULERS = ("serial", "local")
+#: numbers of tasks of the cost-growth benchmark (None: every no-load task)
+BENCHMARK_SIZES = (8, 16, 32, 64, None)
 
 
-# ------------------------------------------------------------------------------ pickling
-def _make_picklable():
-    """Let dask's process workers unpickle this module's functions.
-
-    The CLI loads a study from its file under a name that is not importable
-    (``fingersim_study_population_sweep``); cloudpickle would pickle the task
-    functions by reference to that name and the spawned workers could not
-    import it. Registered by value, the functions travel with the tasks
-    (whatever the name; ``importlib.util.find_spec`` cannot tell, it answers
-    from ``sys.modules``).
-    """
-    import cloudpickle
-    mod = sys.modules.get(__name__)
-    if mod is not None and __name__ != "__main__":   # __main__ and unregistered modules go by value anyway
-        cloudpickle.register_pickle_by_value(mod)
-
-
-# ------------------------------------------------------------------------------- tasks
-def _linkage_case(fmu, key, sex, pct, scale, base_params):
-    """One hand of the linkage sweep: the FMU run with XA..L23 times ``scale``."""
-    sv = {k: v * scale for k, v in base_params.items()}
-    r = run_fmu(fmu, INTERFACE, linkage.DURATION, LINK_STEP, start_values=sv, output=list(LINK_OUTPUTS))
-    series = {"time": np.asarray(r["time"], dtype=float)}
-    series.update({k: np.asarray(r[k], dtype=float) for k in LINK_OUTPUTS})
-    v0, v1 = float(series["V3"][0]), float(series["V3"][-1])
-    path_len = float(np.sum(np.hypot(np.diff(series["X3"]), np.diff(series["Y3"]))))
-    res = {"key": key, "sex": sex, "percentile": pct, "scale": scale,
-           "middle_finger_mm": scale * anthropometry.LINKAGE_DESIGN_LENGTH_MM,
-           "tip_speed_start_mm_s": 1e3 * v0, "tip_speed_end_mm_s": 1e3 * v1,
-           "tip_speed_drop_pct": 100.0 * (v0 - v1) / v0, "tip_path_length_mm": 1e3 * path_len,
-           "peak_tip_acceleration_mm_s2": 1e3 * float(np.max(series["A3"]))}
-    return {"metrics": res, "series": series}
-
-
-def _inverse_signal(t, cycles, reading):
-    th, om, dom = noload.motion_law(t, cycles, reading)
-    names = [f"{q}_{j}" for q in ("theta", "omega", "domega") for j in JOINTS]
-    sig = np.zeros(len(t), dtype=[("time", float)] + [(n, float) for n in names])
-    sig["time"] = t
-    for i, j in enumerate(JOINTS):
-        sig["theta_" + j], sig["omega_" + j], sig["domega_" + j] = th[i], om[i], dom[i]
-    return sig
-
-
-def _fmu_inverse(fmu, params, cycles, reading, interface=INTERFACE):
-    """The FingerInverseDynamics FMU along one cycle of the law, on noload's grid.
-
-    The grid is noload's (``SAMPLES`` uniform samples, end point excluded)
-    plus one more point: in CS fmpy records the outputs of the inputs held
-    from t_k at t_k + h, so the CS rows 1..n are y(t_0..t_{n-1}); in ME the
-    rows 0..n-1 are (see the finger_dynamics study).
-    """
-    T = noload.period(cycles, reading)
-    n = SAMPLES
-    dt = T / n
-    t_ref = np.arange(n) * dt          # exactly noload.inverse_dynamics_along_law's grid
-    t = np.arange(n + 1) * dt
-    sig = _inverse_signal(t, cycles, reading)
-    r = run_fmu(fmu, interface, t[-1], dt, start_values=params, inputs=sig, output=INV_OUTPUTS)
-    if len(r) != n + 1 or np.max(np.abs(r["time"] - t)) > 1e-12:
-        raise RuntimeError("unexpected output grid from fmpy")
-    rows = slice(1, n + 1) if interface == "CoSimulation" else slice(0, n)
-    th, om, dom = noload.motion_law(t_ref, cycles, reading)
-    res = {"t": t_ref, "theta": th, "omega": om, "domega": dom, "period": T,
-           "w": noload.angular_frequency(cycles, reading)}
-    for name in INV_OUTPUTS:
-        res[name] = np.asarray(r[name][rows], dtype=float)
-    return res
-
-
-def _noload_numbers(res, hasser):
-    """Scalar no-load results of one inverse-dynamics run (FMU or CasADi alike)."""
-    tq = noload.torque_peaks(res)
-    pw = noload.power_candidates(res)
-    out = {}
-    for j in JOINTS:
-        out[f"peak_tau_{j}_N_mm"] = 1e3 * tq["peak"][j]
-        out[f"peak_tau_{j}_pct_hasser"] = 100.0 * 1e3 * tq["peak"][j] / hasser[j]
-    for j in JOINTS:
-        out[f"mean_P_{j}_W"] = float(np.mean(res["P_" + j]))
-    out["mean_power_W"] = pw["mean"]["mean_net_sum"]
-    for j in JOINTS:
-        out[f"max_P_{j}_W"] = pw["max"]["max_P"][j]
+# ------------------------------------------------------------------------------ the sweep's rows
+def _linkage_cases(res):
+    """The linkage rows of a sweep as ``{"metrics", "series"}`` (series read back from its folder)."""
+    out = []
+    for i, row in enumerate(res.rows):
+        m = {"key": row["id"], "sex": row["sex"], "percentile": row["percentile"], "scale": row["scale"]}
+        m.update({k: v for k, v in row.items() if k not in m and k not in ("id", "task", *META_COLUMNS)})
+        s = res.series(i)
+        out.append({"metrics": m, "series": {n: s[n] for n in s.dtype.names}})
     return out
 
 
-def _dynamics_case(fmu, key, sex, pct, subject, cycles, params, hasser, keep_series=False):
-    """One hand x subject of the no-load test: readings A (torques, powers) and B."""
-    res = {"key": key, "sex": sex, "percentile": pct, "subject": subject, "cycles": float(cycles),
-           "L_total_mm": 1e3 * (params["L1"] + params["L2"] + params["L3"])}
-    series = {}
-    for rd in (READING_DYN, READING_SPEED):
-        r = _fmu_inverse(fmu, params, cycles, rd)
-        nums = _noload_numbers(r, hasser)
-        om = noload.omega_max(cycles, rd)
-        nums.update({f"omega_max_{j}_rad_s": om[j] for j in JOINTS})
-        nums["period_s"] = r["period"]
-        res[rd] = nums
-        if keep_series:
-            series[rd] = r
-    return {"metrics": res, "series": series}
-
-
-# ------------------------------------------------------------------------------ running
-def _tqdm_callback(desc):
-    from dask.callbacks import Callback
-    from tqdm import tqdm
-
-    class _Bar(Callback):
-        def _start_state(self, dsk, state):
-            self._bar = tqdm(total=len(dsk), desc=desc, unit="task", leave=False)
-
-        def _posttask(self, key, result, dsk, state, worker_id):
-            self._bar.update(1)
-
-        def _finish(self, dsk, state, errored):
-            self._bar.close()
-
-    return _Bar()
-
-
-def _run(tasks, mode, workers):
-    """Run ``tasks`` (list of (function, args, kwargs)) serially or with a dask scheduler."""
-    if mode == "serial":
-        from tqdm import tqdm
-        return [f(*a, **kw) for f, a, kw in tqdm(tasks, desc="serial", unit="task", leave=False)]
-    import dask
-    lazy = [dask.delayed(f, pure=False)(*a, **kw) for f, a, kw in tasks]
-    with _tqdm_callback(f"dask {mode}"):
-        return list(dask.compute(*lazy, scheduler=mode, num_workers=workers))
+def _noload_cases(res):
+    """The no-load rows as ``{key, sex, percentile, subject, cycles, L_total_mm, A: {...}, B: {...}}``."""
+    out = []
+    for row in res.rows:
+        m = {"key": row["id"], "sex": row["sex"], "percentile": row["percentile"], "subject": row["subject"],
+             "cycles": row["cycles"], "L_total_mm": row["L_total_mm"]}
+        for rd in READINGS:
+            m[rd] = {k[:-len(rd) - 1]: v for k, v in row.items() if k.endswith("_" + rd)}
+        out.append(m)
+    return out
 
 
 def _same(a, b):
-    """Exact (bitwise for floats) equality of nested results."""
-    if isinstance(a, dict):
-        return isinstance(b, dict) and a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, (list, tuple)):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
-    if isinstance(a, np.ndarray):
-        return isinstance(b, np.ndarray) and a.shape == b.shape and np.array_equal(a, b)
-    return type(a) is type(b) and a == b
+    """The two runs of the sweep gave the same numbers (bitwise), series included."""
+    def strip(rows):
+        return [{k: v for k, v in r.items() if k not in META_COLUMNS} for r in rows]
+    for name in a:
+        if strip(a[name].rows) != strip(b[name].rows):
+            return False
+    for i in range(len(a["linkage"].ids)):
+        x, y = a["linkage"].series(i), b["linkage"].series(i)
+        if x.dtype != y.dtype or any(not np.array_equal(x[n], y[n]) for n in x.dtype.names):
+            return False
+    return True
 
 
 # ------------------------------------------------------------------------------ summary
@@ -323,41 +213,26 @@ def _figures(out, link, ref_link, dyn_cases, hasser, percentiles):
 
 
 # --------------------------------------------------------------------------------- main
-def _cases(percentiles, subjects_per_sex):
-    subjects = read_table("noload_cycles")
-    dyn = []
-    for sex, name in SEXES:
-        subs = [s for s in subjects if s["sex"] == sex]
-        if subjects_per_sex is not None:
-            subs = subs[:subjects_per_sex]
-        mean_n = noload.CYCLES_MEN if sex == "M" else noload.CYCLES_WOMEN
-        for p in percentiles:
-            params = anthropometry.finger_parameters(sex, p, "index")
-            for s in subs:
-                dyn.append((f"{sex}_P{p}_{s['subject']}", sex, p, s["subject"], float(s["cycles_in_10_s"]), params))
-            dyn.append((f"{sex}_P{p}_mean", sex, p, "mean", mean_n, params))
-    # the Table 11 reference hand at the men's mean N: the finger_dynamics study's case
-    from fingersim.models.finger_dynamics import default_parameters
-    dyn.append(("Table11_mean_men", "ref", 0, "Table 11", noload.CYCLES_MEN, default_parameters()))
-    return dyn
-
-
 def main(out_dir, fmu_dir="fmu", workers=None, *, percentiles=PERCENTILES, subjects_per_sex=None,
-         schedulers=("serial", "threads", "processes")):
+         schedulers=SCHEDULERS, benchmark_sizes=BENCHMARK_SIZES):
     """Run the study and write its results to ``out_dir``; return the metrics.
 
     Parameters
     ----------
     out_dir, fmu_dir : path-like
     workers : int, optional
-        dask workers (default: the machine's CPU count).
+        Worker processes of the LocalCluster (default: the machine's CPU count).
     percentiles : sequence of float
         DIN percentiles of the sweep (default 5, 25, 50, 75, 95).
     subjects_per_sex : int, optional
         Use only the first subjects of each sex in Table 9 (reduced sweep).
-    schedulers : sequence of {'serial', 'threads', 'processes'}
-        Ways to run the cases; each is timed, all results must be identical,
-        and the results of the last one are reported.
+    schedulers : sequence of {'serial', 'local'}
+        Ways to run the sweep (``fingersim.sweep.run_sweep``); each is timed
+        into its own folder ``sweep_<scheduler>/``, all results must be
+        identical, and the results of the last one are reported.
+    benchmark_sizes : sequence of int or None, optional
+        Task counts of :func:`fingersim.population.sweep_benchmark` (None or
+        empty: not run).
     """
     t_start = time.time()
     out = Path(out_dir)
@@ -366,89 +241,66 @@ def main(out_dir, fmu_dir="fmu", workers=None, *, percentiles=PERCENTILES, subje
     percentiles = tuple(percentiles)
     pub = noload.published()
     hasser = dict(pub["hasser_max_torque"])
-    _make_picklable()
+    inv_fmu = fmu_path(fmu_dir, "FingerInverseDynamics", FMI_VERSION)
+    inv_fmu2 = fmu_path(fmu_dir, "FingerInverseDynamics", 2)
+    dyn_specs = population.noload_tasks(percentiles, subjects_per_sex)
 
-    # extract each FMU once (fmpy simulates an extracted directory without unzipping it per run)
-    tmp = Path(tempfile.mkdtemp(prefix="population_sweep_"))
-    try:
-        from fmpy import extract
-        link_fmu = extract(str(fmu_path(fmu_dir, "UnderactuatedFinger", FMI_VERSION)), unzipdir=str(tmp / "link"))
-        inv_fmu = extract(str(fmu_path(fmu_dir, "FingerInverseDynamics", FMI_VERSION)), unzipdir=str(tmp / "inv"))
-        inv_fmu2 = extract(str(fmu_path(fmu_dir, "FingerInverseDynamics", 2)), unzipdir=str(tmp / "inv2"))
+    # -------------------------------------------------------------------- run and time
+    timing, results = {}, {}
+    load_before = load_average()
+    for mode in schedulers:
+        t0 = time.perf_counter()
+        results[mode] = population.run_population_sweep(
+            out / f"sweep_{mode}", fmu_dir, scheduler=None if mode == "local" else mode, workers=workers,
+            percentiles=percentiles, subjects_per_sex=subjects_per_sex, restart=True, fmi_version=FMI_VERSION)
+        timing[mode] = time.perf_counter() - t0
+    load_after = load_average()
+    modes = list(schedulers)
+    identical = {m: _same(results[modes[0]], results[m]) for m in modes[1:]}
+    if not all(identical.values()):
+        raise RuntimeError(f"the schedulers disagree: {identical}")
+    final = results[modes[-1]]
+    link_res = _linkage_cases(final["linkage"])
+    dyn_m = _noload_cases(final["noload"])
+    bench = population.sweep_benchmark(fmu_dir, workers=workers, sizes=benchmark_sizes,
+                                       fmi_version=FMI_VERSION) if benchmark_sizes else None
+    cpu = population.task_cpu_comparison(fmu_dir, fmi_version=FMI_VERSION)
 
-        # ---------------------------------------------------------------- the cases
-        base = {v.name: float(v.start) for v in linkage.build().parameters if v.name in linkage.GEOMETRY_NAMES}
-        link_specs = [("design", "-", 0, 1.0)]
-        for sex, _ in SEXES:
-            for p in percentiles:
-                link_specs.append((f"{sex}_P{p}", sex, p, anthropometry.linkage_scale(sex, p)))
-        dyn_specs = _cases(percentiles, subjects_per_sex)
-        tasks = [(_linkage_case, (link_fmu, k, sex, p, s, base), {}) for k, sex, p, s in link_specs]
-        tasks += [(_dynamics_case, (inv_fmu, k, sex, p, sub, n, prm, hasser), {})
-                  for k, sex, p, sub, n, prm in dyn_specs]
-
-        # ---------------------------------------------------------------- run and time
-        timing, results = {}, {}
-        load_before = load_average()
-        for mode in schedulers:
-            t0 = time.perf_counter()
-            results[mode] = _run(tasks, mode, workers)
-            timing[mode] = time.perf_counter() - t0
-        load_after = load_average()
-        modes = list(schedulers)
-        identical = {m: _same(results[modes[0]], results[m]) for m in modes[1:]}
-        if not all(identical.values()):
-            raise RuntimeError(f"the schedulers disagree: {identical}")
-        spawn = None
-        if "processes" in schedulers:   # the cost of starting the worker processes alone
-            import dask
-            t0 = time.perf_counter()
-            dask.compute(*[dask.delayed(abs, pure=False)(-i) for i in range(workers)], scheduler="processes",
-                         num_workers=workers)
-            spawn = time.perf_counter() - t0
-        final = results[modes[-1]]
-        link_res, dyn_res = final[:len(link_specs)], final[len(link_specs):]
-
-        # ---------------------------------------------------------------- FMU vs CasADi
-        pick = []
-        for want in ("Table11_mean_men",
-                     f"M_P{percentiles[len(percentiles) // 2]}_mean",
-                     f"F_P{percentiles[0]}_mean", f"M_P{percentiles[-1]}_mean"):
-            pick += [s for s in dyn_specs if s[0] == want and s not in pick]
-        subj_specs = [s for s in dyn_specs if s[3] not in ("mean", "Table 11")]
-        if subj_specs:   # the fastest and the slowest subject
-            pick.append(max(subj_specs, key=lambda s: (s[4], s[2])))
-            pick.append(min(subj_specs, key=lambda s: (s[4], -s[2])))
-        xcheck = []
-        for k, sex, p, sub, n, prm in pick:
-            for rd in (READING_DYN, READING_SPEED):
-                cas = noload.inverse_dynamics_along_law(n, rd, prm, SAMPLES)
-                cn = _noload_numbers(cas, hasser)
-                for label, f in (("FMI3 CS", inv_fmu), ("FMI2 CS", inv_fmu2)):
-                    fr = _fmu_inverse(f, prm, n, rd)
-                    dev = max(float(np.max(np.abs(fr[o] - cas[o])) / np.max(np.abs(cas[o]))) for o in INV_OUTPUTS)
-                    fn = _noload_numbers(fr, hasser)
-                    ndev = max(abs(fn[q] - cn[q]) / abs(cn[q]) for q in cn)
-                    xcheck.append({"key": k, "reading": rd, "fmu": label, "max_rel_deviation_series": dev,
-                                   "max_rel_deviation_numbers": float(ndev),
-                                   "mean_power_W_fmu": fn["mean_power_W"], "mean_power_W_casadi": cn["mean_power_W"]})
-        sweep_by_key = {c["metrics"]["key"]: c["metrics"] for c in dyn_res}
-        # the sweep's own numbers (from the scheduler runs) against CasADi
-        sweep_vs_casadi = 0.0
-        for k, sex, p, sub, n, prm in pick:
-            for rd in (READING_DYN, READING_SPEED):
-                cn = _noload_numbers(noload.inverse_dynamics_along_law(n, rd, prm, SAMPLES), hasser)
-                sweep_vs_casadi = max(sweep_vs_casadi, max(abs(sweep_by_key[k][rd][q] - cn[q]) / abs(cn[q])
-                                                           for q in cn))
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    # -------------------------------------------------------------------- FMU vs CasADi
+    pick = []
+    for want in ("Table11_mean_men",
+                 f"M_P{percentiles[len(percentiles) // 2]}_mean",
+                 f"F_P{percentiles[0]}_mean", f"M_P{percentiles[-1]}_mean"):
+        pick += [s for s in dyn_specs if s["id"] == want and s not in pick]
+    subj_specs = [s for s in dyn_specs if s["subject"] not in ("mean", "Table 11")]
+    if subj_specs:   # the fastest and the slowest subject
+        pick.append(max(subj_specs, key=lambda s: (s["cycles"], s["percentile"])))
+        pick.append(min(subj_specs, key=lambda s: (s["cycles"], -s["percentile"])))
+    xcheck = []
+    sweep_by_key = {c["key"]: c for c in dyn_m}
+    sweep_vs_casadi = 0.0
+    for spec in pick:
+        k, n, prm = spec["id"], spec["cycles"], population.hand_parameters(spec)
+        for rd in READINGS:
+            cas = noload.inverse_dynamics_along_law(n, rd, prm, SAMPLES)
+            cn = population.noload_numbers(cas, hasser)
+            for label, f in (("FMI3 CS", inv_fmu), ("FMI2 CS", inv_fmu2)):
+                fr = population.inverse_dynamics_fmu(f, prm, n, rd)
+                dev = max(float(np.max(np.abs(fr[o] - cas[o])) / np.max(np.abs(cas[o]))) for o in INV_OUTPUTS)
+                fn = population.noload_numbers(fr, hasser)
+                ndev = max(abs(fn[q] - cn[q]) / abs(cn[q]) for q in cn)
+                xcheck.append({"key": k, "reading": rd, "fmu": label, "max_rel_deviation_series": dev,
+                               "max_rel_deviation_numbers": float(ndev),
+                               "mean_power_W_fmu": fn["mean_power_W"], "mean_power_W_casadi": cn["mean_power_W"]})
+            # the sweep's own numbers (from the scheduler runs) against CasADi
+            sweep_vs_casadi = max(sweep_vs_casadi, max(abs(sweep_by_key[k][rd][q] - cn[q]) / abs(cn[q])
+                                                       for q in cn))
 
     # -------------------------------------------------------------------- linkage results
     ref_link = link_res[0]
     hands = link_res[1:]
     law = _scaling_law(hands, ref_link)
     # the linkage FMU against the CasADi model (fingersim.simulate: CVODES + Newton) for the middle size
-    from fingersim.simulate import simulate
     grid = np.round(np.arange(0.0, linkage.DURATION + LINK_STEP / 2, LINK_STEP), 12)
     link_x = []
     for c in hands:
@@ -474,7 +326,6 @@ def main(out_dir, fmu_dir="fmu", workers=None, *, percentiles=PERCENTILES, subje
             fh.write(",".join(f"{v:.12g}" for v in row) + "\n")
 
     # -------------------------------------------------------------------- no-load results
-    dyn_m = [c["metrics"] for c in dyn_res]
     flat = [_flat(m) for m in dyn_m]
     _write_rows(out / "noload_cases.csv", flat, list(flat[0]))
     subj = [m for m in dyn_m if m["subject"] not in ("mean", "Table 11")]
@@ -512,15 +363,16 @@ def main(out_dir, fmu_dir="fmu", workers=None, *, percentiles=PERCENTILES, subje
         for m in modes:
             if m != "serial":
                 timing_m[f"speedup_{m}"] = timing["serial"] / timing[m]
-    timing_m["process_pool_start_s"] = spawn
     timing_m["workers"] = workers
     timing_m["cpu_count"] = os.cpu_count()
     timing_m["machine_load"] = machine_load(load_before, load_after, os.cpu_count())
     sp = {m: timing_m[f"speedup_{m}"] for m in modes if f"speedup_{m}" in timing_m}
     timing_m["interpretation"] = (speedup_sentences(sp, workers, timing_m["machine_load"]["loaded"])
                                   + ([faster_sentence({m: timing[m] for m in modes})] if len(modes) > 1 else []))
-    timing_m["tasks"] = len(tasks)
-    timing_m["fmu_runs_per_sweep"] = len(link_specs) + 2 * len(dyn_specs)
+    timing_m["tasks"] = len(link_res) + len(dyn_m)
+    timing_m["fmu_runs_per_sweep"] = len(link_res) + 2 * len(dyn_m)
+    timing_m["task_cpu"] = cpu
+    timing_m["benchmark"] = bench
 
     metrics = {
         "swept": {"percentiles": list(percentiles), "sexes": [s for s, _ in SEXES],
@@ -537,6 +389,7 @@ def main(out_dir, fmu_dir="fmu", workers=None, *, percentiles=PERCENTILES, subje
                           "max_rel_deviation_series": max(x["max_rel_deviation_series"] for x in xcheck),
                           "max_rel_deviation_numbers": max(x["max_rel_deviation_numbers"] for x in xcheck),
                           "sweep_numbers_max_rel_deviation": sweep_vs_casadi},
+        "schedulers": modes,
         "schedulers_identical": identical,
         "timing": timing_m,
     }
@@ -553,8 +406,8 @@ def _report(m, pub):
     L = ["# Study population_sweep", "",
          "The prosthetic linkage of Soriano-Heras et al. (2024) and the no-load test of Chen Chen et al. "
          "(2013) over a population of hands: men and women at the DIN 33402-2 percentiles "
-         + ", ".join(f"P{p:g}" for p in pcts) + f", run through the FMUs ({sw['fmu']}, fmpy) as independent "
-         "dask tasks.", "",
+         + ", ".join(f"P{p:g}" for p in pcts) + f", run through the FMUs ({sw['fmu']}) as independent "
+         "sweep tasks on dask.distributed (`fingersim.population`, `fingersim.sweep`).", "",
          "## What was swept and how the models are scaled", "",
          "- **Sizes.** DIN 33402-2 (Soriano-Heras et al. 2024, Table 1) prints the hand dimensions at the 5th, "
          "50th and 95th percentiles only. P25 and P75 are interpolated by `fingersim.anthropometry.din33402` "
@@ -691,28 +544,38 @@ def _report(m, pub):
     # runtime
     L += ["## Runtime and parallel speed-up", "",
           f"{t['tasks']} tasks ({t['fmu_runs_per_sweep']} FMU runs: one linkage run per hand, two inverse-dynamics "
-          f"runs per no-load case), {t['workers']} dask workers on a machine with {t['cpu_count']} CPUs. Each "
-          "FMU is extracted once; the tasks simulate the extracted directory.", "",
+          f"runs per no-load case), run by `fingersim.sweep.run_sweep` serially in this process and on a "
+          f"dask.distributed LocalCluster of {t['workers']} single-threaded worker processes, on a machine with "
+          f"{t['cpu_count']} CPUs. The FMUs go to the workers once as bytes; every task runs them through the "
+          "fast runner (`fingersim.cosim.simulate_cs`) and its row is written to `sweep_<scheduler>/` as it "
+          "finishes. The LocalCluster time includes starting the cluster.", "",
           "| scheduler | wall time (s) | speed-up vs serial |", "|---|---|---|"]
-    for k, v in t.items():
-        if k.endswith("_s") and k not in ("process_pool_start_s",):
-            mode = k[:-2]
-            sp = t.get(f"speedup_{mode}", 1.0 if mode == "serial" else None)
-            L.append(f"| {mode} | {v:.2f} | {sp:.2f} |" if sp is not None else f"| {mode} | {v:.2f} | - |")
-    L += [""]
-    if t.get("process_pool_start_s") is not None:
-        L += [f"Starting the {t['workers']} worker processes (spawn) for a no-op compute takes "
-              f"{t['process_pool_start_s']:.2f} s; the workers' imports of numpy, fmpy and fingersim (casadi) come "
-              "on top with their first task. Both are in the processes time, as is pickling the linkage "
-              "trajectories back to the parent."]
+    for mode in m["schedulers"]:
+        sp = t.get(f"speedup_{mode}", 1.0 if mode == "serial" else None)
+        L.append(f"| {mode} | {t[mode + '_s']:.2f} | " + (f"{sp:.2f} |" if sp is not None else "- |"))
+    c = t["task_cpu"]
+    L += ["", f"**CPU time per task.** One no-load task (the Table 11 hand, readings A and B: two runs of "
+          f"{SAMPLES} steps) takes {1e3 * c['fmpy_cpu_s']:.1f} ms of thread CPU time through fmpy's "
+          f"`simulate_fmu` (the law as an input signal interpolated by fmpy at every step) and "
+          f"{1e3 * c['fast_cpu_s']:.1f} ms through the fast runner: {c['ratio']:.2f}x less, with numbers that "
+          f"differ by at most {c['max_rel_difference']:.1e} (relative)."]
+    b = t.get("benchmark")
+    if b:
+        L += ["", "**Cost against the number of tasks** (`fingersim.population.sweep_benchmark`: the first N "
+              "no-load tasks, serially and on a LocalCluster started once and warmed up, one after the other; "
+              f"starting the cluster took {b['cluster_start_s']:.2f} s):", "",
+              "| tasks | serial (s) | LocalCluster (s) | speed-up |", "|---|---|---|---|"]
+        for n in b["sizes"]:
+            L.append(f"| {n} | {b['serial_s'][n]:.2f} | {b['distributed_s'][n]:.2f} | {b['speedup'][n]:.2f} |")
+        sf, df = b["serial_fit"], b["distributed_fit"]
+        if sf["fixed_s"] is not None:
+            L += ["", f"Straight lines through these times: serial {sf['fixed_s']:.2f} s + {1e3 * sf['per_task_s']:.1f} ms "
+                  f"per task, LocalCluster {df['fixed_s']:.2f} s + {1e3 * df['per_task_s']:.1f} ms per task (the "
+                  f"workers' median task CPU time is {1e3 * b['task_cpu_s']:.1f} ms): the cost grows linearly with "
+                  f"the number of tasks, and {b['workers']} workers cut the cost per task by "
+                  f"{sf['per_task_s'] / df['per_task_s']:.2f}x. {b['machine_load']['sentence']}"]
     L += ["", "What this run measured (the sentences are generated from its timings): "
           + t["machine_load"]["sentence"] + " " + " ".join(t["interpretation"])]
-    if "speedup_threads" in t:
-        L += ["", "Why threads can hardly gain here (the mechanism, not a measurement): fmpy drives the FMU from "
-              "Python (per communication step it sets the inputs and reads the outputs through ctypes) and "
-              "the GIL is released only inside each C call, so threads mostly interleave. Processes can run in "
-              "parallel, at the price of the start-up and of pickling the results; whether they did in this "
-              "run is the speed-up above."]
     L += ["", "All schedulers gave bit-identical results: " + ", ".join(f"{k} = serial: {v}" for k, v in
                                                                         m["schedulers_identical"].items()) + ".",
           "", f"Total runtime of the study: {m['runtime_s']:.1f} s.", "",
@@ -722,5 +585,8 @@ def _report(m, pub):
           "- `fig_population_boxplots.png`: peak torque, max and mean joint power per joint and sex", "",
           "## Data", "",
           "`linkage_hands.csv` (per hand), `linkage_tip_speed.csv` (V3 of every hand, 1 ms), `noload_cases.csv` "
-          "(every case, both readings), `noload_distribution.csv`, `fmu_vs_casadi.csv`, `metrics.json`.", ""]
+          "(every case, both readings), `noload_distribution.csv`, `fmu_vs_casadi.csv`, `metrics.json`; "
+          "`sweep_<scheduler>/linkage/` and `sweep_<scheduler>/noload/`: each sweep's folder (`results.csv` with "
+          "one row per task, `series/` with the linkage runs, `sweep.json`).", ""]
     return "\n".join(L)
+

@@ -4,7 +4,7 @@ Checks real values: the linkage scaling law to 1e-9 (relative), the P50 man's
 and the Table 11 hand's no-load numbers against fingersim.noload (CasADi) and
 the finger_dynamics study's published-beside values, the FMU/CasADi
 agreement, the distribution tables against the cases, and that dask's
-multiprocessing scheduler returns exactly the serial result.
+LocalCluster (dask.distributed) returns exactly the serial result.
 """
 
 import csv
@@ -36,7 +36,8 @@ def study(fmu_dir, tmp_path_factory):
     mod = load_study("population_sweep")
     out = tmp_path_factory.mktemp("results") / "population_sweep"
     returned = run_study("population_sweep", out, fmu_dir=fmu_dir, workers=2, percentiles=PCTS,
-                         subjects_per_sex=SUBJECTS, schedulers=("serial", "processes")).metrics
+                         subjects_per_sex=SUBJECTS, schedulers=("serial", "local"),
+                         benchmark_sizes=(4, 8)).metrics
     metrics = json.loads((out / "metrics.json").read_text())
     return mod, out, metrics, returned
 
@@ -165,27 +166,28 @@ def test_distribution_and_closest(study):
     assert 0 < top < 100   # far below Hasser's limits in the no-load test
 
 
-def test_dask_equals_serial(study, fmu_dir, tmp_path):
-    mod, _, metrics, _ = study
-    assert metrics["schedulers_identical"] == {"processes": True}
+def _rows(path):
+    with open(path) as fh:
+        return [{k: v for k, v in r.items() if k not in ("task_cpu_s", "task_wall_s", "worker")}
+                for r in csv.DictReader(fh)]
+
+
+def test_dask_equals_serial(study):
+    _, out, metrics, _ = study
+    assert metrics["schedulers_identical"] == {"local": True}
     t = metrics["timing"]
-    assert t["serial_s"] > 0 and t["processes_s"] > 0 and t["speedup_processes"] > 0
-    # independently: a few tasks through dask's multiprocessing and threaded schedulers
-    from fmpy import extract
-    from fingersim.fmurun import fmu_path
-    from fingersim.models import linkage
-    inv = extract(str(fmu_path(fmu_dir, "FingerInverseDynamics", 3)), unzipdir=str(tmp_path / "inv"))
-    lk = extract(str(fmu_path(fmu_dir, "UnderactuatedFinger", 3)), unzipdir=str(tmp_path / "lk"))
-    base = {v.name: float(v.start) for v in linkage.build().parameters if v.name in linkage.GEOMETRY_NAMES}
-    tasks = [(mod._dynamics_case, (inv, "x", "F", 5, "NG", 17.0, finger_parameters("F", 5), HASSER), {}),
-             (mod._dynamics_case, (inv, "y", "M", 95, "AF", 31.0, finger_parameters("M", 95), HASSER), {}),
-             (mod._linkage_case, (lk, "z", "M", 95, linkage_scale("M", 95), base), {})]
-    serial = mod._run(tasks, "serial", 2)
-    for mode in ("processes", "threads"):
-        par = mod._run(tasks, mode, 2)
-        assert mod._same(serial, par), mode
-    assert serial[1]["metrics"]["A"]["peak_tau_dip_N_mm"] > serial[0]["metrics"]["A"]["peak_tau_dip_N_mm"]
-    assert np.array_equal(serial[2]["series"]["X3"], par[2]["series"]["X3"])
+    assert t["serial_s"] > 0 and t["local_s"] > 0 and t["speedup_local"] == pytest.approx(t["serial_s"] / t["local_s"])
+    # independently, from the sweeps' own folders: the same rows and series, every task written
+    for part, n in (("linkage", 1 + 2 * len(PCTS)), ("noload", 2 * len(PCTS) * (SUBJECTS + 1) + 1)):
+        a, b = _rows(out / "sweep_serial" / part / "results.csv"), _rows(out / "sweep_local" / part / "results.csv")
+        assert len(a) == n and sorted(a, key=lambda r: r["task"]) == sorted(b, key=lambda r: r["task"])
+    for f in (out / "sweep_serial" / "linkage" / "series").glob("*.csv"):
+        assert (out / "sweep_local" / "linkage" / "series" / f.name).read_bytes() == f.read_bytes()
+    # the fast runner against fmpy's simulate_fmu on the same task: the same numbers
+    c = t["task_cpu"]
+    assert c["max_rel_difference"] <= 1e-12 and c["fmpy_cpu_s"] > 0 and c["fast_cpu_s"] > 0
+    b = t["benchmark"]
+    assert b["sizes"] == [4, 8] and set(b["speedup"]) == {"4", "8"}
 
 
 def test_timing_sentences_follow_the_measurement(study):
@@ -195,8 +197,8 @@ def test_timing_sentences_follow_the_measurement(study):
     assert load["cpu_count"] == t["cpu_count"]
     known = [x for x in (load["before"], load["after"]) if x is not None]
     assert load["loaded"] == (bool(known) and max(known) >= 0.5 * t["cpu_count"])
-    s = t["speedup_processes"]
-    sentence = next(x for x in t["interpretation"] if "processes scheduler" in x)
+    s = t["speedup_local"]
+    sentence = next(x for x in t["interpretation"] if "local scheduler" in x)
     if s > 1.2:
         assert "parallel gain was measured" in sentence
     elif s < 0.9:
@@ -207,3 +209,4 @@ def test_timing_sentences_follow_the_measurement(study):
     report = (out / "report.md").read_text()
     assert load["sentence"] in report and sentence in report
     assert "processes do run in parallel" not in report
+    assert f"{t['task_cpu']['ratio']:.2f}x less" in report

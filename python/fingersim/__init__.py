@@ -27,6 +27,8 @@ two seconds to import).
 :func:`velocity_controller_model`  a ``VelocityDesign`` as a model (with anti-windup)
 :func:`controller_model`       any discrete ``control.StateSpace`` as a model
 :class:`System`                the co-simulation master (FMUs and Python blocks)
+:func:`simulate_cs`            one Co-Simulation FMU run fast (inputs on the grid)
+:func:`run_sweep`              independent FMU tasks on dask.distributed, resumable
 :func:`run_study`              run one of the studies into a results folder
 :class:`FingersimError`        the root of every fingersim exception
 =============================  =================================================
@@ -63,6 +65,8 @@ _API = {
     "velocity_controller_model": "fingersim.control.controller",
     "controller_model": "fingersim.control.controller",
     "System": "fingersim.cosim.master",
+    "simulate_cs": "fingersim.cosim.single",
+    "run_sweep": "fingersim.sweep",
     "run_study": "fingersim.runner",
     "FingersimError": "fingersim.errors",
     "UserError": "fingersim.errors",
@@ -81,11 +85,13 @@ if TYPE_CHECKING:   # for type checkers and IDEs; at run time the names load on 
     from .control.linearize import fmu_linearize, linearize
     from .control.synthesis import design_lqr, design_place, gain_schedule
     from .cosim.master import System
+    from .cosim.single import simulate_cs
     from .errors import ComputationError, DefinitionError, FingersimError, UserError
     from .export.fmu.builder import build_fmu
     from .model import Model
     from .runner import run_study
     from .simulate import simulate
+    from .sweep import run_sweep
 
 
 def __getattr__(name):
