@@ -564,9 +564,14 @@ def _report(m, pub):
         L += ["", "**Cost against the number of tasks** (`fingersim.population.sweep_benchmark`: the first N "
               "no-load tasks, serially and on a LocalCluster started once and warmed up, one after the other; "
               f"starting the cluster took {b['cluster_start_s']:.2f} s):", "",
-              "| tasks | serial (s) | LocalCluster (s) | speed-up |", "|---|---|---|---|"]
+              "| tasks | serial (s) | LocalCluster (s) | speed-up | CPUs used, serial | CPUs used, LocalCluster |",
+              "|---|---|---|---|---|---|"]
         for n in b["sizes"]:
-            L.append(f"| {n} | {b['serial_s'][n]:.2f} | {b['distributed_s'][n]:.2f} | {b['speedup'][n]:.2f} |")
+            u = b["cores_used"][n]
+            L.append(f"| {n} | {b['serial_s'][n]:.2f} | {b['distributed_s'][n]:.2f} | {b['speedup'][n]:.2f} | "
+                     f"{u['serial']:.2f} | {u['distributed']:.2f} |")
+        L += ["", "CPUs used: the tasks' thread CPU time summed over the wall time, i.e. how much of the "
+              "machine each run got; a speed-up near the worker count needs the workers to get a CPU each."]
         sf, df = b["serial_fit"], b["distributed_fit"]
         if sf["fixed_s"] is not None:
             L += ["", f"Straight lines through these times: serial {sf['fixed_s']:.2f} s + {1e3 * sf['per_task_s']:.1f} ms "

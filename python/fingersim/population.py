@@ -383,14 +383,16 @@ def sweep_benchmark(fmu_dir="fmu", workers=2, sizes=(8, 16, 32, 64, None), fmi_v
         ``sizes``, ``serial_s``, ``distributed_s``, ``speedup`` (per size),
         ``cluster_start_s``, ``serial_fit`` and ``distributed_fit``
         (``fixed_s``, ``per_task_s``), ``task_cpu_s`` (median thread CPU time
-        of a task on the workers), ``workers``, ``cpu_count`` and
-        ``machine_load`` (:func:`fingersim.timing.machine_load`).
+        of a task on the workers), ``cores_used`` (per size, the tasks' CPU time over
+        the wall time, serial and distributed: how many CPUs the sweep actually
+        got), ``workers``, ``cpu_count`` and ``machine_load``
+        (:func:`fingersim.timing.machine_load`).
     """
     tasks = noload_tasks()
     ns = sorted({len(tasks) if n is None else min(int(n), len(tasks)) for n in sizes})
     fmus = {"inverse": fmu_path(fmu_dir, "FingerInverseDynamics", fmi_version)}
     tmp = Path(tempfile.mkdtemp(prefix="fingersim_sweep_bench_"))
-    serial, dist, cpu = {}, {}, []
+    serial, dist, cpu, busy = {}, {}, [], {}
     load_before = load_average()
     try:
         t0 = time.perf_counter()
@@ -399,12 +401,14 @@ def sweep_benchmark(fmu_dir="fmu", workers=2, sizes=(8, 16, 32, 64, None), fmi_v
             start = time.perf_counter() - t0
             sweep.run_sweep(noload_task, tasks[-workers:], tmp / "warm", fmus=fmus, scheduler=client)
             for n in ns:
-                serial[n] = sweep.run_sweep(noload_task, tasks[:n], tmp / f"s{n}", fmus=fmus,
-                                            scheduler="serial", progress=False).wall_s
+                rs = sweep.run_sweep(noload_task, tasks[:n], tmp / f"s{n}", fmus=fmus, scheduler="serial",
+                                     progress=False)
                 r = sweep.run_sweep(noload_task, tasks[:n], tmp / f"d{n}", fmus=fmus, scheduler=client,
                                     progress=False)
-                dist[n] = r.wall_s
+                serial[n], dist[n] = rs.wall_s, r.wall_s
                 cpu += [row["task_cpu_s"] for row in r.rows]
+                busy[n] = {"serial": sum(rs.column("task_cpu_s")) / rs.wall_s,
+                           "distributed": sum(r.column("task_cpu_s")) / r.wall_s}
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     load_after = load_average()
@@ -420,5 +424,6 @@ def sweep_benchmark(fmu_dir="fmu", workers=2, sizes=(8, 16, 32, 64, None), fmi_v
     return {"sizes": ns, "serial_s": serial, "distributed_s": dist,
             "speedup": {n: serial[n] / dist[n] for n in ns}, "cluster_start_s": start,
             "serial_fit": fit(serial), "distributed_fit": fit(dist), "task_cpu_s": float(np.median(cpu)),
+            "cores_used": busy,
             "workers": workers, "cpu_count": os.cpu_count(),
             "machine_load": machine_load(load_before, load_after, os.cpu_count())}
