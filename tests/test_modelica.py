@@ -298,6 +298,72 @@ def test_forward_dynamics_follows_the_motion_law(runs):
         assert np.max(np.abs(np.asarray(res[f"finger.theta_{j}"]) - law)) < 1e-8 * np.max(np.abs(law))
 
 
+# ------------------------------------------- initial position for any parameters
+def _linkage_cases():
+    from fingersim.anthropometry import linkage_scale
+    return {"alpha0=0.75": dict(alpha0=0.75), "alpha0=1.0": dict(alpha0=1.0), "alpha0=1.658": {},
+            "DIN man": dict(scale=linkage_scale("M", 50)), "DIN woman": dict(scale=linkage_scale("F", 50))}
+
+
+def _modifiers(finger, default):
+    """Modifiers of the block that give it ``finger``'s parameters and initial crank angle."""
+    mods = [f"{v.name}={v.start!r}" for v in finger.parameters
+            if v.start != default.variable(v.name).start]
+    a0 = finger.variable("alpha").start
+    if a0 != default.variable("alpha").start:
+        mods.append(f"alpha(start={a0!r})")
+    return mods
+
+
+def _linkage_run(tmp_path, name, mods):
+    """LinkagePaperRun with the finger's modifiers ``mods``, run by rumoca through a user's
+    model that modifies the generated example."""
+    cls = "Run_" + re.sub(r"\W", "_", name)
+    mod = f"(finger({', '.join(mods)}))" if mods else ""
+    (tmp_path / f"{cls}.mo").write_text(f"model {cls}\n  extends {mo.PACKAGE}.Examples.LinkagePaperRun{mod};\n"
+                                        f"end {cls};\n")
+    return rumoca.Session(roots=[str(MODELICA), str(tmp_path)]), tmp_path / f"{cls}.mo", cls
+
+
+@pytest.mark.parametrize("case", list(_linkage_cases()))
+def test_linkage_initial_position_follows_the_parameters(tmp_path, models, fmu_dir, case):
+    """rumoca runs LinkagePaperRun with the crank starting at alpha0 = 0.75, 1.0 and
+    1.658 rad and with the linkage scaled to the DIN 33402 man and woman (50th
+    percentile): the block's initial position is continued from the documented
+    start, so it starts on the FMU's branch; every output agrees with the CasADi
+    model built for those parameters and with the FMU given them (1e-6 of each
+    signal's range), the constraint drift stays <= 1e-9 m."""
+    from fingersim.fmurun import run_fmu
+    finger = linkage.build(**_linkage_cases()[case])
+    ex = [e for e in catalog.examples({"UnderactuatedFinger": finger}) if e.name == "LinkagePaperRun"][0]
+    session, path, cls = _linkage_run(tmp_path, case, _modifiers(finger, models["UnderactuatedFinger"]))
+    res = _simulate_rumoca(session, path, cls, ex)
+    grid = _grid(ex)
+    idx = _rows(res.time, grid)
+    ref = _reference(ex.flat_model(), grid)
+    assert np.max(np.abs(np.asarray(res["finger.constraint_drift"]))) <= 1e-9
+    start = {v.name: v.start for v in finger.parameters}
+    start["alpha"] = finger.variable("alpha").start
+    fmu = run_fmu(fmu_dir / "fmi3" / "UnderactuatedFinger.fmu", "CoSimulation", ex.stop_time, ex.interval,
+                  start_values=start, rtol=ex.tolerance)
+    rows = [int(np.argmin(np.abs(fmu["time"] - tk))) for tk in grid]
+    for v in [s for s in finger.states if s.output] + finger.outputs:
+        theirs = ref[f"finger_{v.name}"]
+        span = np.ptp(theirs) or np.max(np.abs(theirs)) or 1.0
+        ours = np.asarray(res[f"finger.{v.name}"])[idx]
+        assert np.max(np.abs(ours - theirs)) <= 1e-6 * span, (case, "rumoca", v.name)
+        assert np.max(np.abs(fmu[v.name][rows] - theirs)) <= 1e-6 * span, (case, "FMU", v.name)
+
+
+def test_linkage_that_cannot_assemble_fails_at_initialization(tmp_path, models):
+    """A link D-2 of 10 mm cannot close the loop: rumoca stops at the initialization
+    with the block's assertion message."""
+    ex = [e for e in catalog.examples(models) if e.name == "LinkagePaperRun"][0]
+    session, path, cls = _linkage_run(tmp_path, "short_link", ["L2=0.01"])
+    with pytest.raises(Exception, match="the mechanism cannot be assembled"):
+        _simulate_rumoca(session, path, cls, ex)
+
+
 # --------------------------------------------------------------------- FMUs
 @pytest.mark.parametrize("label,version,interface", [i for i in __import__(
     "fingersim.fmurun", fromlist=["INTERFACES"]).INTERFACES])
@@ -470,7 +536,10 @@ def test_implicit_without_input_is_integrated_on_the_manifold(models):
     assert mo.implicit_form(m) == "manifold"
     text = mo.block_text(m, "FingerSim.Linkage.UnderactuatedFinger")
     init = text.split("initial equation")[1].split("\nequation")[0]
-    assert init.count("  0 = ") == len(m.residuals)
+    # the initial position from the generated continuation, checked by assertions
+    names = ", ".join(v.name for v in m.implicits)
+    assert f"  {{{names}}} = initialPosition(" in init and "function initialPosition" in text
+    assert init.count("  assert(") == 1 + len(m.branches)
     for v in m.implicits:
         assert f"der({v.name}) = " in text and f"Real {v.name}(" in text
     assert "constraint manifold" in text and math.isfinite(len(text))

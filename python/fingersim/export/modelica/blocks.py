@@ -7,8 +7,11 @@ values at every output point, so a linkage with two assembly branches may
 jump branch. When no residual depends on an input, the implicit unknowns
 are therefore written as states on the constraint manifold: ``der(z)``
 solves ``r_z der(z) = -(r_t + r_x der(x))`` (Jacobians by CasADi AD), the
-residuals ``0 = r`` are initial equations (``z`` starts from the guess, not
-fixed) and the output ``constraint_drift = max_k |r_k|`` shows how far the
+initial ``z`` is continued from the documented start to the actual
+parameters and initial states by a generated local function (see
+:mod:`.guess`), so that it lies on the documented branch for any parameter
+values; initial assertions check the residuals and the branch indicators,
+and the output ``constraint_drift = max_k |r_k|`` shows how far the
 integration drifted from the manifold. Otherwise ``0 = r`` is written as
 it is (with the guesses as start values).
 
@@ -53,6 +56,7 @@ import casadi as ca
 from ...units import UNITS
 from .expressions import (MODELICA_KEYWORDS, ExpressionPrinter, ModelicaExportError, _MUL, _num,
                           _string)
+from .guess import INITIAL_RESIDUAL_TOL, STEPS, start_function
 
 __all__ = ["block_text", "implicit_form", "residual_unit", "port_position", "PACKAGE", "HEADER",
            "QUANTITIES"]
@@ -159,9 +163,15 @@ def _documentation(model, form, extra_vars=()):
             "several solutions (assembly branches). A tool that solves 0 = r at each output point from "
             "the start values may jump to another branch (rumoca 0.10 does). Therefore z are states here: "
             "der(z) solves the linear system r_z der(z) = -(r_time + r_x der(x)) (the time derivative "
-            "of the residuals, Jacobians by CasADi automatic differentiation), and 0 = r are initial "
-            "equations, so that the initialization finds the branch near the start values (the "
-            "guesses) and the integration stays on it. The output <code>constraint_drift</code> = "
+            "of the residuals, Jacobians by CasADi automatic differentiation), so that the integration "
+            "stays on the branch it starts on. The start follows the parameters and the initial states: "
+            "the local function initialPosition continues the solution from the documented start "
+            "(default parameters and start values, where the guesses solve 0 = r) along the straight "
+            f"path to the actual values, in {STEPS} predictor steps (tangent r_z dz = -(r_x dx + r_p dp)) "
+            "with Newton corrections, so it starts on the documented branch, which the FMU runtime "
+            "keeps too; initial assertions stop the simulation with a message if the residuals "
+            f"exceed {_num(INITIAL_RESIDUAL_TOL)} there (the mechanism cannot be assembled) or a branch indicator changed "
+            "its sign. The output <code>constraint_drift</code> = "
             "max_k |r_k| (in the unit of the residuals, its declared unit when they share one) shows how far the integration has drifted from the "
             "manifold; it stays at the level of the integration tolerance.</p>")
     elif form == "algebraic":
@@ -319,7 +329,13 @@ def block_text(model, class_path):
     z = model.vec("implicit")
     h_res = [pr.add(r[k]) for k in range(r.shape[0])]
     zdot_names, h_zdot, h_drift = [], None, None
+    sf, h_branch = None, []
     if form == "manifold":
+        # the initial z continued from the documented start to the actual parameters and
+        # initial states by a generated local function (guess.py)
+        start_fn = fresh("initialPosition")
+        sf = start_function(model, start_fn, fresh("solveLinear"))
+        h_branch = [pr.add(b) for b, _ in model.branches]
         zdot_names = [fresh(_RATE_PREFIX + v.name) for v in model.implicits]
         x = model.vec("state")
         rz = ca.densify(ca.jacobian(r, z))
@@ -394,8 +410,10 @@ def block_text(model, class_path):
         P(f"  Real {v.name}{_attrs(v, extra)} {_string(v.description)};")
     for v in model.linears:
         P(f"  Real {v.name}{_attrs(v)} {_string(v.description)};")
-    if pr.temporaries or zdot_names or (upd is not None and (upd.temporaries or left_inputs)):
+    if pr.temporaries or zdot_names or sf or (upd is not None and (upd.temporaries or left_inputs)):
         P("protected")
+    if sf is not None:
+        L.extend(sf.lines)
     for v, alias in left_inputs:
         desc = f"copy of the input {v.name}: the sample update reads its left limit"
         P(f"  Real {alias}{_attrs(v)} {_string(desc)};")
@@ -408,9 +426,17 @@ def block_text(model, class_path):
     for name, _ in (upd.temporaries if upd is not None else ()):
         P(f"  discrete Real {name} \"intermediate of the sample update (shared subexpression)\";")
     if form == "manifold":
-        for k in range(len(h_res)):
-            init_eqs.append(f"  0 = {pr.text(h_res[k])} "
-                            f"{_string('initial position: ' + model.residuals[k][1])};")
+        lhs = ", ".join(v.name for v in model.implicits)
+        init_eqs.append(f"  {{{lhs}}} = {start_fn}({', '.join(sf.arguments)}) "
+                        f"{_string('initial position, continued from the documented start')};")
+        msg = (f"{model.name}: the initial position does not satisfy the constraints (largest residual "
+               f"above {_num(INITIAL_RESIDUAL_TOL)}): the mechanism cannot be assembled with these "
+               "parameters and initial states")
+        init_eqs.append(f"  assert({drift_name} <= {_num(INITIAL_RESIDUAL_TOL)}, {_string(msg)});")
+        for (b, desc), h, sgn in zip(model.branches, h_branch, sf.branch_signs):
+            cond = f"{pr.text(h, level=_MUL)} {'>' if sgn > 0 else '<'} 0"
+            msg = f"{model.name}: the initial position is not on the documented branch ({desc})"
+            init_eqs.append(f"  assert({cond}, {_string(msg)});")
     if init_eqs:
         P("initial equation")
         L.extend(init_eqs)
