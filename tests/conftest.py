@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from fingersim.catalog import MODELS, build
-from fingersim.export.fmu.builder import (PLATFORMS, RUNTIME_API, RUNTIME_COMMON, available_platforms, build_fmu,
+from fingersim.export.fmu.builder import (PLATFORMS, RUNTIME_API, RUNTIME_COMMON, available_platforms, build_fmus,
                                          runtime_dir)
 from fingersim.export.fmu.kernels import generate_c
 from fingersim.export.fmu.symbolic import symbolic_system
@@ -67,7 +67,7 @@ def stale_reason(path, model, version, generated, platforms=("linux64",)):
 
 def ensure_fmus(fmu_dir=FMU_DIR, names=None):
     """Build every catalog FMU (FMI 2 and 3) that is missing or stale; return the rebuilt paths."""
-    rebuilt = []
+    todo = []
     platforms = available_platforms()
     for name in names or MODELS:
         model = build(name)
@@ -75,9 +75,9 @@ def ensure_fmus(fmu_dir=FMU_DIR, names=None):
         for v in (2, 3):
             p = Path(fmu_dir) / f"fmi{v}" / f"{name}.fmu"
             if stale_reason(p, model, v, generated, platforms):
-                build_fmu(model, v, p, platforms=platforms)
-                rebuilt.append(p)
-    return rebuilt
+                todo.append((model, v, p))
+    # one batch: the runtime and each model's kernels compiled once
+    return build_fmus(todo, platforms=platforms) if todo else []
 
 
 @pytest.fixture(scope="session")

@@ -13,7 +13,7 @@ from fmpy.validation import validate_fmu
 from . import catalog, population, runner, sweep
 from .cosim.single import fmu_description
 from .errors import FingersimError, UserError
-from .export.fmu.builder import PLATFORMS, build_fmu
+from .export.fmu.builder import PLATFORMS, build_fmus
 from .export.fmu.docs import interface_markdown
 
 __all__ = ["main", "UserError", "STUDIES"]
@@ -56,6 +56,16 @@ def _build_platforms(requested):
     return names
 
 
+def _positive_int(text):
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, not {text!r}")
+    return n
+
+
 def cmd_build(args):
     names = args.model or catalog.names()
     unknown = [n for n in names if n not in catalog.MODELS]
@@ -63,15 +73,13 @@ def cmd_build(args):
         raise UserError(f"unknown model {unknown[0]!r}; known: {', '.join(catalog.MODELS)}")
     platforms = _build_platforms(getattr(args, "platforms", None))
     out = Path(args.out)
-    built = []
-    for name in names:
-        model = catalog.build(name)
-        for v in args.fmi:
-            t0 = time.time()
-            path = build_fmu(model, v, out / f"fmi{v}" / f"{name}.fmu", platforms=platforms)
-            made = [n for n in platforms if PLATFORMS[n].supports(v)]
-            _progress(f"built {path} [{', '.join(made)}] ({time.time() - t0:.1f} s)")
-        built.append(model)
+    built = [catalog.build(name) for name in names]
+    t0 = time.time()
+
+    def report(path, made):
+        _progress(f"built {path} [{', '.join(made)}] ({time.time() - t0:.1f} s)")
+    build_fmus([(m, v, out / f"fmi{v}" / f"{m.name}.fmu") for m in built for v in args.fmi],
+               platforms=platforms, jobs=getattr(args, "jobs", None), progress=report)
     if not args.model:
         (out / "README.md").write_text(interface_markdown(built, [PLATFORMS[n] for n in platforms]))
     return 0
@@ -175,6 +183,8 @@ def parser():
                    help="comma-separated binaries to compile: linux64 (gcc), win64 (x86_64-w64-mingw32-gcc), "
                         "aarch64-linux (aarch64-linux-gnu-gcc; FMI 3 only); "
                         "default every platform whose compiler is installed")
+    b.add_argument("--jobs", "-j", type=_positive_int, metavar="N",
+                   help="compiler jobs run side by side (default: the number of CPUs)")
     mo = sub.add_parser("modelica", help="regenerate the Modelica package modelica/FingerSim")
     mo.add_argument("--out", default="modelica", help="folder that receives FingerSim/ (default modelica)")
     v = sub.add_parser("validate", help="validate every built FMU with fmpy")

@@ -11,11 +11,14 @@ and zips it all.
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import tempfile
 import zipfile
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 
@@ -29,7 +32,7 @@ from .variables import fmi_variables
 from .xml import build_description, model_description
 from ...errors import ComputationError
 
-__all__ = ["build_fmu", "BuildError", "CFLAGS", "WARNING_FLAGS", "Platform", "PLATFORMS",
+__all__ = ["build_fmu", "build_fmus", "BuildError", "CFLAGS", "WARNING_FLAGS", "Platform", "PLATFORMS",
            "available_platforms", "compiler_version", "fmi_header_dir", "runtime_dir"]
 
 #: the warnings-as-errors policy and optimisation of every binary, on every platform
@@ -182,53 +185,201 @@ def build_fmu(model: Model, fmi_version: int, fmu_path, platforms=("linux64",)) 
     ------
     BuildError
         A compiler failed (the message carries its log).
+
+    Notes
+    -----
+    To build several FMUs, use :func:`build_fmus`: it shares the compiled
+    runtime and kernels among them.
     """
+    return build_fmus([(model, fmi_version, fmu_path)], platforms=platforms)[0]
+
+
+def _check_version(fmi_version):
     if fmi_version not in (2, 3):
         raise ValueError(f"fmi_version must be 2 or 3, not {fmi_version!r}")
-    targets = [p for p in _platforms(platforms) if p.supports(fmi_version)]
-    if not targets:
-        raise BuildError(f"FMI {fmi_version} defines none of the platforms {', '.join(platforms)}")
-    fmu_path = Path(fmu_path)
-    fmu_path.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix=f"fingersim_{model.name}_") as tmp:
-        root = Path(tmp) / "fmu"
-        src = root / "sources"
-        src.mkdir(parents=True)
-        system, fvars = symbolic_system(model), fmi_variables(model)   # once per FMU
-        generated = generate_c(model, src, system, fvars)
+
+
+def _run(cmd, what):
+    """Run one compiler command; a BuildError with its command line and messages if it fails."""
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise BuildError(f"{what} failed:\n" + " ".join(map(str, cmd)) + "\n" + proc.stderr[-4000:])
+    return cmd[cmd.index("-o") + 1]
+
+
+class _Session:
+    """One build of several FMUs: a pool of compiler jobs and the object files they share.
+
+    The runtime's translation units are compiled once per platform
+    (``fm_runtime.c``) and once per platform and FMI version (``fmi2.c``,
+    ``fmi3.c``); each model's generated units once per platform, whatever
+    the number of FMI versions built from it. Every object is compiled with
+    the platform's flags (those of a one-command build, which compiles each
+    translation unit on its own just the same) and linked into one shared
+    library per FMU and platform.
+    """
+
+    def __init__(self, tmp, jobs):
+        self.tmp = Path(tmp)
+        self.compile = ThreadPoolExecutor(jobs)
+        self.link = ThreadPoolExecutor(jobs)   # link jobs wait for compile jobs: a pool of their own
+        self.objects = {}                      # key -> Future of the object file's path
+        self.runtime_src = self.tmp / "runtime"
+        self.runtime_src.mkdir()
         rt = runtime_dir()
-        for name in RUNTIME_COMMON + [RUNTIME_API[fmi_version]]:
-            shutil.copy(rt / name, src / name)
-        sources = RUNTIME_COMMON + [RUNTIME_API[fmi_version]] + generated
-        c_files = [s for s in sources if s.endswith(".c")]
-        jobs = []
-        for p in targets:
-            bindir = root / "binaries" / p.folders[fmi_version]
-            bindir.mkdir(parents=True)
-            cmd = p.command([src / c for c in c_files], [fmi_header_dir(), src],
-                            bindir / f"{model.name}{p.suffix}")
-            jobs.append((p, cmd, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                                  text=True)))
+        for name in RUNTIME_COMMON + list(RUNTIME_API.values()):
+            shutil.copy(rt / name, self.runtime_src / name)
+
+    def close(self):
+        self.compile.shutdown(wait=True, cancel_futures=True)
+        self.link.shutdown(wait=True, cancel_futures=True)
+
+    def object(self, key, platform, source, include_dirs):
+        """The future object file of ``source`` for ``platform`` (compiled once per key)."""
+        if key not in self.objects:
+            obj = self.tmp / "obj" / platform.name / "_".join(map(str, key[1:]))
+            obj.parent.mkdir(parents=True, exist_ok=True)
+            cmd = [platform.compiler, *WARNING_FLAGS, *platform.flags, *(f"-I{d}" for d in include_dirs),
+                   "-c", str(source), "-o", str(obj.with_suffix(".o"))]
+            self.objects[key] = self.compile.submit(_run, cmd, f"compiling {source.name} for {platform.name}")
+        return self.objects[key]
+
+    def runtime_objects(self, platform, fmi_version):
+        inc = [fmi_header_dir(), self.runtime_src]
+        return [self.object((platform.name, "runtime", Path(c).stem), platform, self.runtime_src / c, inc)
+                for c in RUNTIME_COMMON + [RUNTIME_API[fmi_version]] if c.endswith(".c")]
+
+    def library(self, platform, objects, output, what):
+        """Link the future ``objects`` into the shared library ``output`` (a future)."""
+        def link():
+            objs = [f.result() for f in objects]
+            return _run([platform.compiler, *WARNING_FLAGS, *platform.flags, *objs, "-o", str(output),
+                         *platform.libs], f"linking {what} for {platform.name}")
+        return self.link.submit(link)
+
+
+def build_fmus(requests, platforms=("linux64",), jobs=None, progress=None):
+    """Build several FMUs, sharing the compiled runtime and each model's kernels.
+
+    Parameters
+    ----------
+    requests : iterable of (Model, int, path)
+        ``(model, fmi_version, fmu_path)`` per FMU; the FMUs of one model
+        object (for instance its FMI 2 and FMI 3 FMUs) share its generated
+        sources, which are generated and compiled once.
+    platforms : sequence of str
+        Keys of :data:`PLATFORMS` (installed compilers); a platform that an
+        FMI version does not define is left out of that version's FMUs.
+    jobs : int, optional
+        Compiler jobs run side by side (default: the number of CPUs).
+    progress : callable, optional
+        Called with ``(fmu_path, platform_names)`` as each FMU is written.
+
+    Returns
+    -------
+    list of Path
+        The written FMUs, in the order of ``requests``.
+
+    Raises
+    ------
+    BuildError
+        A compiler failed or an FMI version defines none of the platforms.
+
+    Notes
+    -----
+    Models are generated one after another in this thread while the
+    compilers of the previous ones run; the FMUs are identical in behaviour
+    to ones built one by one (the same sources, flags and compilers).
+    """
+    requests = [(m, v, Path(path)) for m, v, path in requests]
+    targets = _platforms(platforms)
+    per_version = {}
+    for _, v, _ in requests:
+        _check_version(v)
+        per_version[v] = [p for p in targets if p.supports(v)]
+        if not per_version[v]:
+            raise BuildError(f"FMI {v} defines none of the platforms {', '.join(platforms)}")
+    jobs = jobs or os.cpu_count() or 1
+    with tempfile.TemporaryDirectory(prefix="fingersim_build_") as tmp:
+        session = _Session(tmp, jobs)
+        try:
+            pending, generated = [], {}
+            for i, (model, v, fmu_path) in enumerate(requests):
+                if id(model) not in generated:
+                    generated[id(model)] = _generate(session, model, len(generated), per_version)
+                pending.append(_stage(session, model, v, fmu_path, i, generated[id(model)],
+                                      per_version[v]))
+            written = []
+            for fmu_path, made, done in pending:
+                written.append(done.result())
+                if progress:
+                    progress(fmu_path, [p.name for p in made])
+            return written
+        finally:
+            session.close()
+
+
+@lru_cache(maxsize=None)
+def _compiler_version_cached(platform):
+    return compiler_version(platform)
+
+
+def _generate(session, model, index, per_version):
+    """Generate a model's sources once and queue their compilation for every platform."""
+    gen = session.tmp / f"model{index}"
+    gen.mkdir()
+    system, fvars = symbolic_system(model), fmi_variables(model)
+    files = generate_c(model, gen, system, fvars)
+    inc = [fmi_header_dir(), session.runtime_src, gen]
+    used = {p.name: p for ps in per_version.values() for p in ps}
+    objects = {name: [session.object((name, f"model{index}", Path(c).stem), p, gen / c, inc)
+                      for c in files if c.endswith(".c")]
+               for name, p in used.items()}
+    return {"dir": gen, "files": files, "system": system, "fvars": fvars, "objects": objects}
+
+
+def _stage(session, model, fmi_version, fmu_path, index, gen, targets):
+    """Write one FMU's files, queue its libraries; returns (path, platforms, future of the path)."""
+    root = session.tmp / f"fmu{index}"
+    src = root / "sources"
+    src.mkdir(parents=True)
+    for name in gen["files"]:
+        shutil.copy(gen["dir"] / name, src / name)
+    for name in RUNTIME_COMMON + [RUNTIME_API[fmi_version]]:
+        shutil.copy(session.runtime_src / name, src / name)
+    sources = RUNTIME_COMMON + [RUNTIME_API[fmi_version]] + gen["files"]
+    c_files = [s for s in sources if s.endswith(".c")]
+    libs = []
+    for p in targets:
+        bindir = root / "binaries" / p.folders[fmi_version]
+        bindir.mkdir(parents=True)
+        objs = session.runtime_objects(p, fmi_version) + gen["objects"][p.name]
+        libs.append(session.library(p, objs, bindir / f"{model.name}{p.suffix}",
+                                    f"{model.name} (FMI {fmi_version})"))
+    (root / "modelDescription.xml").write_text(
+        model_description(model, fmi_version, sources=c_files, system=gen["system"], fvars=gen["fvars"]))
+    if fmi_version == 3:
+        (src / "buildDescription.xml").write_text(build_description(model, c_files))
+    doc = root / "documentation"
+    doc.mkdir()
+    built = [(p, _compiler_version_cached(p.name)) for p in targets]
+    (doc / "index.html").write_text(fmu_documentation(model, fmi_version, built, gen["fvars"]))
+
+    def package():
         failures = []
-        for p, cmd, proc in jobs:
-            _, err = proc.communicate()
-            if proc.returncode != 0:
-                failures.append(f"compiling {model.name} (FMI {fmi_version}) for {p.name} failed:\n"
-                                + " ".join(cmd) + "\n" + err[-4000:])
+        for f in libs:
+            try:
+                f.result()
+            except BuildError as e:
+                failures.append(str(e))
         if failures:
             raise BuildError("\n".join(failures))
-        (root / "modelDescription.xml").write_text(
-            model_description(model, fmi_version, sources=c_files, system=system, fvars=fvars))
-        if fmi_version == 3:
-            (src / "buildDescription.xml").write_text(build_description(model, c_files))
-        doc = root / "documentation"
-        doc.mkdir()
-        built = [(p, compiler_version(p.name)) for p in targets]
-        (doc / "index.html").write_text(fmu_documentation(model, fmi_version, built, fvars))
+        fmu_path.parent.mkdir(parents=True, exist_ok=True)
         tmp_zip = fmu_path.with_suffix(".fmu.tmp")
         with zipfile.ZipFile(tmp_zip, "w", zipfile.ZIP_DEFLATED) as zf:
             for f in sorted(root.rglob("*")):
                 if f.is_file():
                     zf.write(f, f.relative_to(root).as_posix())
         tmp_zip.replace(fmu_path)
-    return fmu_path
+        return fmu_path
+    return fmu_path, targets, session.link.submit(package)
