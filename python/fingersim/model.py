@@ -127,6 +127,53 @@ class Assertion:
     message: str
 
 
+def block_solve(A, b):
+    """The solution of ``A v = b`` (SX) by substitution over the blocks of A's pattern.
+
+    The block-triangular form of A's sparsity (Dulmage-Mendelsohn, CasADi
+    ``Sparsity.btf``) splits the unknowns into blocks, each solved once
+    the blocks it uses are: a 1 x 1 block by one division, a
+    2 x 2 block by Cramer's rule, a larger one by CasADi's dense solve (QR).
+    Systems with the same A share every block factor, so once common
+    subexpressions are merged the factorization is computed once for all
+    of them (the velocity, acceleration and sensitivity solves of a
+    linkage). A dense A is one block: ``ca.solve``.
+    """
+    n = A.shape[0]
+    nb, rowperm, colperm, rowblock, colblock, _, _ = A.sparsity().btf()
+    if nb <= 1:
+        return ca.densify(ca.solve(A, b))
+    blocks = [(list(rowperm[rowblock[k]:rowblock[k + 1]]), list(colperm[colblock[k]:colblock[k + 1]]))
+              for k in range(nb)]
+    v = [None] * n
+    while blocks:
+        # the next block is one whose rows use no unknown of another unsolved block
+        for k, (rows, cols) in enumerate(blocks):
+            used = {j for i in rows for j in range(n) if A.sparsity().has_nz(i, j)}
+            solved = [j for j in used if j not in cols]
+            if all(v[j] is not None for j in solved):
+                break
+        else:
+            return ca.densify(ca.solve(A, b))   # no block-triangular order: one dense solve
+        blocks.pop(k)
+        rhs = b[rows]
+        if solved:
+            rhs = rhs - ca.mtimes(A[rows, solved], ca.vertcat(*[v[j] for j in solved]))
+        blk = A[rows, cols]
+        if len(cols) == 1:
+            sol = [rhs[0] / blk[0, 0]]
+        elif len(cols) == 2:
+            det = blk[0, 0] * blk[1, 1] - blk[0, 1] * blk[1, 0]
+            sol = [(rhs[0] * blk[1, 1] - blk[0, 1] * rhs[1]) / det,
+                   (blk[0, 0] * rhs[1] - rhs[0] * blk[1, 0]) / det]
+        else:
+            x = ca.solve(blk, rhs)
+            sol = [x[i] for i in range(len(cols))]
+        for j, e in zip(cols, sol):
+            v[j] = e
+    return ca.densify(ca.vertcat(*v))
+
+
 class Model:
     """A model definition (variables plus CasADi equations).
 
@@ -391,7 +438,7 @@ class Model:
         out = ca.SX(exprs)
         for ls in reversed(self.linear_systems):
             v = ca.vertcat(*[self._by_name[n].sym for n in ls.names])
-            sol = ca.solve(ls.A, ls.b)
+            sol = block_solve(ls.A, ls.b)
             out = ca.substitute(out, v, sol)
         return out
 

@@ -6,6 +6,8 @@ Functions the runtime calls (see ``runtime/fm_model.h``):
 =========  ====================================  ===============================
 kernel     arguments                             results
 =========  ====================================  ===============================
+closed     t, x, u, p, zguess, xd                z (closed form, only where the residuals allow it)
+jac        t, x, u, p, z, xd                     d xdot / d x (nx x nx, z eliminated; if nx > 0)
 solve      t, x, u, p, zguess, xd                z (fast_newton on the residuals)
 resid      t, x, u, p, z, xd                     r
 ode        t, x, u, p, z, xd                     xdot
@@ -37,12 +39,16 @@ import numpy as np
 
 from ...model import ModelDefinitionError
 
+from .closed_form import closed_form_solution
 from .symbolic import symbolic_system
 from .variables import SOLVER_SETTINGS, fmi_variables, model_token
 
 __all__ = ["symbolic_system", "kernel_functions", "generate_c", "model_token", "cs_only"]
 
 ARGS = ["t", "x", "u", "p", "z", "xd"]
+#: options of every SX kernel: common subexpressions computed once (the same
+#: operations on the same operands, so the values are those without it)
+CSE = {"cse": True}
 
 
 def kernel_functions(model, system=None):
@@ -54,11 +60,11 @@ def kernel_functions(model, system=None):
     args = [s[k] for k in ARGS]
     d = ca.densify
     out = {
-        "ode": ca.Function("fm_ode", args, [d(s["xdot"])], ARGS, ["xdot"]),
-        "out": ca.Function("fm_out", args, [d(s["y"])], ARGS, ["y"]),
-        "asserts": ca.Function("fm_asserts", args, [d(s["a"])], ARGS, ["a"]),
+        "ode": ca.Function("fm_ode", args, [d(s["xdot"])], ARGS, ["xdot"], CSE),
+        "out": ca.Function("fm_out", args, [d(s["y"])], ARGS, ["y"], CSE),
+        "asserts": ca.Function("fm_asserts", args, [d(s["a"])], ARGS, ["a"], CSE),
         "fwd": ca.Function("fm_fwd", args + [s["dx"], s["du"], s["dp"]], [d(s["dxdot"]), d(s["dy"])],
-                           ARGS + ["dx", "du", "dp"], ["dxdot", "dy"]),
+                           ARGS + ["dx", "du", "dp"], ["dxdot", "dy"], CSE),
     }
     # adjoint: the transpose of the seed-linear forward map, by reverse AD
     bxdot = ca.SX.sym("bxdot", s["dxdot"].numel())
@@ -70,21 +76,31 @@ def kernel_functions(model, system=None):
     nx, nu = s["x"].numel(), s["u"].numel()
     out["adj"] = ca.Function("fm_adj", args + [bxdot, by],
                              [d(bar[:nx]), d(bar[nx:nx + nu]), d(bar[nx + nu:])],
-                             ARGS + ["bxdot", "by"], ["bx", "bu", "bp"])
+                             ARGS + ["bxdot", "by"], ["bx", "bu", "bp"], CSE)
+    if s["x"].numel():
+        # d xdot / d x with z eliminated: the forward map at unit seeds of x (linear in dx)
+        nu_np = s["du"].numel() + s["dp"].numel()
+        dxdot = ca.substitute(s["dxdot"], ca.vertcat(s["du"], s["dp"]), ca.DM.zeros(nu_np, 1))
+        out["jac"] = ca.Function("fm_jac", args, [d(ca.jacobian(dxdot, s["dx"]))], ARGS, ["jac"], CSE)
     if s["xd"].numel():
-        out["update"] = ca.Function("fm_update", args, [d(s["xdn"])], ARGS, ["xd_next"])
+        out["update"] = ca.Function("fm_update", args, [d(s["xdn"])], ARGS, ["xd_next"], CSE)
     if model.branches:
         b = model.functions()["branch"](*args)
-        out["branch"] = ca.Function("fm_branch", args, [d(b)], ARGS, ["b"])
+        out["branch"] = ca.Function("fm_branch", args, [d(b)], ARGS, ["b"], CSE)
     if s["z"].numel():
-        out["resid"] = ca.Function("fm_resid", args, [d(s["r"])], ARGS, ["r"])
-        g = ca.Function("g", [s["z"], ca.vertcat(s["t"], s["x"], s["u"], s["p"], s["xd"])], [s["r"]])
+        out["resid"] = ca.Function("fm_resid", args, [d(s["r"])], ARGS, ["r"], CSE)
+        g = ca.Function("g", [s["z"], ca.vertcat(s["t"], s["x"], s["u"], s["p"], s["xd"])], [s["r"]], CSE)
         rf = ca.rootfinder("fm_newton", "fast_newton", g,
                            {"abstol": model.newton_tolerance, "abstolStep": 1e-16, "max_iter": 30})
         mt, mx, mu, mp, mz, mxd = (ca.MX.sym(k, s[k].numel()) for k in ARGS)
         out["solve"] = ca.Function("fm_solve", [mt, mx, mu, mp, mz, mxd],
                                    [rf(mz, ca.vertcat(mt, mx, mu, mp, mxd))],
                                    ["t", "x", "u", "p", "zguess", "xd"], ["z"])
+        closed = closed_form_solution(model, s, branch_signs(model))
+        if closed is not None:
+            zc, zguess = closed
+            out["closed"] = ca.Function("fm_closed", [s["t"], s["x"], s["u"], s["p"], zguess, s["xd"]],
+                                        [d(zc)], ["t", "x", "u", "p", "zguess", "xd"], ["z"], CSE)
     return out
 
 
@@ -110,6 +126,16 @@ def ode_uses_z(model, system=None):
     """True if the state derivatives structurally depend on the implicit unknowns."""
     s = system or symbolic_system(model)
     return bool(s["z"].numel() and s["xdot"].numel() and ca.depends_on(s["xdot"], s["z"]))
+
+
+def ode_const(model, system=None):
+    """True if the state derivatives depend structurally on none of t, x, z.
+
+    They are then constant while the inputs and discrete states are held, so
+    the FMU's Co-Simulation step integrates them exactly (``x += h xdot``).
+    """
+    s = system or symbolic_system(model)
+    return bool(s["xdot"].numel()) and not ca.depends_on(s["xdot"], ca.vertcat(s["t"], s["x"], s["z"]))
 
 
 def cs_only(model):
@@ -203,7 +229,8 @@ def generate_c(model, out_dir, system=None, fvars=None):
     arr("x_nominal", [v.nominal for v in model.states])
     arr("resid_names", [d for _, d in model.residuals], "char *const", _c_str)
     arr("assert_messages", [a.message for a in model.assertions], "char *const", _c_str)
-    arr("solver_start", [s[2] for s in SOLVER_SETTINGS])
+    arr("solver_start", [v.start for v in fvars if v.kind == "solver"] if model.states
+        else [s[2] for s in SOLVER_SETTINGS])
     arr("branch_sign", branch_signs(model))
     arr("branch_names", [desc for _, desc in model.branches], "char *const", _c_str)
     lines.append("")
@@ -218,6 +245,8 @@ def generate_c(model, out_dir, system=None, fvars=None):
         ("nd", nd), ("sample_period", _c_double(model.sample_period if nd else 0.0)),
         ("cs_only", int(cs_only(model))),
         ("ode_uses_z", int(ode_uses_z(model, system))),
+        ("ode_const", int(ode_const(model, system))),
+        ("ode_uses_t", int(bool(system["xdot"].numel()) and ca.depends_on(system["xdot"], system["t"]))),
         ("nvars", len(fvars)), ("vars", "vars"),
         *((k, arrays[k]) for k in ("z_guess", "z_nominal", "x_nominal", "resid_names",
                                     "assert_messages")),
@@ -225,7 +254,7 @@ def generate_c(model, out_dir, system=None, fvars=None):
         ("nb", len(model.branches)), ("branch_sign", arrays["branch_sign"]),
         ("branch_names", arrays["branch_names"]),
     ] + [(k, kern(k)) for k in ("branch", "solve", "resid", "ode", "out", "asserts", "update",
-                                 "fwd", "adj")] + [
+                                 "fwd", "adj", "closed", "jac")] + [
         ("solver_start", arrays["solver_start"]),
         ("default_start_time", _c_double(model.start_time)),
         ("default_stop_time", _c_double(model.stop_time)),

@@ -19,7 +19,8 @@ import numpy as np
 
 from .symbolic import symbolic_system
 
-__all__ = ["FmiVariable", "fmi_variables", "SOLVER_SETTINGS", "dependencies", "model_token"]
+__all__ = ["FmiVariable", "fmi_variables", "SOLVER_SETTINGS", "dependencies", "model_token",
+           "linearisation", "stiffness_ratio", "solver_starts", "STIFF_RATIO"]
 
 #: runtime-owned parameters appended to every model with states:
 #: (name, index in the runtime's solver array, start, description)
@@ -28,13 +29,65 @@ SOLVER_SETTINGS = (
      "relative tolerance of the co-simulation integrator (error control of the embedded "
      "method selected by cs_method); absolute tolerance is cs_rtol times each state's nominal"),
     ("cs_method", 1, 0.0,
-     "co-simulation integrator: 0 = Dormand-Prince 5(4), explicit (default); 1 = RODAS3, an "
-     "L-stable Rosenbrock method of order 3(2) with the exact Jacobian, for stiff models"),
+     "co-simulation integrator: 0 = Dormand-Prince 5(4), explicit; 1 = RODAS3, an L-stable "
+     "Rosenbrock method of order 3(2) with the exact Jacobian; 2 = the linearly implicit Euler "
+     "method with extrapolation (order adaptive, the exact Jacobian once per step), for stiff "
+     "models. The start value is chosen per model: 2 where the linearisation at the documented "
+     "start is stiff (stiffness ratio above 1e4), else 0"),
 )
+
+#: stiffness ratio (largest over smallest nonzero decay rate of the linearisation at the
+#: documented start) above which a model's default co-simulation method is the stiff one
+STIFF_RATIO = 1e4
+#: cs_method of the explicit and of the stiff default
+METHOD_EXPLICIT, METHOD_STIFF = 0.0, 2.0
+
+
+def linearisation(model):
+    """d der(x) / d x at the documented start (z, if any, eliminated at its guess), as an array.
+
+    The documented start: start time, state and input start values, default
+    parameters, the implicit unknowns' guess and the discrete states' starts.
+    """
+    fun = model.functions()
+    d = model.defaults()
+    x0 = [v.start for v in model.states]
+    xs, zs = ca.SX.sym("x", len(x0)), ca.SX.sym("z", len(d["z"]))
+    xdot = fun["ode"](model.start_time, xs, d["u"], d["p"], zs, d["xd"])
+    parts = [ca.jacobian(xdot, xs)]
+    if zs.numel():
+        r = fun["resid"](model.start_time, xs, d["u"], d["p"], zs, d["xd"])
+        parts += [ca.jacobian(xdot, zs), ca.jacobian(r, xs), ca.jacobian(r, zs)]
+    vals = [np.array(v, dtype=float) for v in ca.Function("lin", [xs, zs], parts).call([x0, d["z"]])]
+    J = vals[0]
+    if zs.numel() and vals[1].any():
+        J = J - vals[1] @ np.linalg.solve(vals[3], vals[2])
+    return J
+
+
+def stiffness_ratio(model):
+    """Largest over smallest nonzero |Re lambda| of :func:`linearisation` (1 if none decays)."""
+    if not model.states:
+        return 1.0
+    rates = np.abs(np.linalg.eigvals(linearisation(model)).real)
+    rates = rates[rates > 1e-12 * max(1.0, rates.max())]
+    return float(rates.max() / rates.min()) if rates.size else 1.0
+
+
+def solver_starts(model):
+    """Start values of the solver settings of ``model`` (name -> value).
+
+    ``cs_method`` is the stiff method (2) where :func:`stiffness_ratio` exceeds
+    :data:`STIFF_RATIO`, else Dormand-Prince (0); ``cs_rtol`` is 1e-10.
+    """
+    out = {name: start for name, _, start, _ in SOLVER_SETTINGS}
+    if model.states and stiffness_ratio(model) > STIFF_RATIO:
+        out["cs_method"] = METHOD_STIFF
+    return out
 
 
 #: bounds of the solver settings (the runtime's FM_RTOL_MIN / FM_RTOL_MAX for cs_rtol)
-SOLVER_BOUNDS = {"cs_rtol": (1e-14, 1e-2), "cs_method": (0.0, 1.0)}
+SOLVER_BOUNDS = {"cs_rtol": (1e-14, 1e-2), "cs_method": (0.0, 2.0)}
 
 
 @dataclass
@@ -101,10 +154,11 @@ def fmi_variables(model):
             initial="calculated", start=None, unit=v.unit, display_unit=v.display_unit,
             min=v.min, max=v.max, nominal=None, description=v.description)
     if model.states:
-        for name, idx, start, desc in SOLVER_SETTINGS:
+        starts = solver_starts(model)
+        for name, idx, _, desc in SOLVER_SETTINGS:
             lo, hi = SOLVER_BOUNDS[name]
             add(name=name, kind="solver", index=idx, causality="parameter", variability="tunable",
-                initial="exact", start=start, unit="1", display_unit=None, min=lo, max=hi,
+                initial="exact", start=starts[name], unit="1", display_unit=None, min=lo, max=hi,
                 nominal=None, description=desc, tunable=True)
     return out
 

@@ -56,7 +56,9 @@ typedef enum {
 enum {
     FM_SOLVER_RTOL = 0,   /* relative tolerance of the co-simulation integrator */
     FM_SOLVER_METHOD,     /* co-simulation integrator: 0 Dormand-Prince 5(4) (explicit),
-                             1 RODAS3 (Rosenbrock, L-stable; Jacobian from fwd) */
+                             1 RODAS3 (Rosenbrock, L-stable), 2 extrapolated linearly implicit
+                             Euler (stiff); 1 and 2 use the Jacobian (jac, else fwd); the
+                             default (solver_start) is chosen per model by the generator */
     FM_SOLVER_COUNT
 };
 
@@ -84,6 +86,11 @@ typedef struct {
                                       co-simulation integrator evaluates its stages without
                                       solving the implicit equations; z is solved (and the
                                       assertions checked) at the end of every step */
+    int ode_uses_t;                /* 1: ode depends on t (CasADi sparsity): the Rosenbrock and
+                                      extrapolation methods need df/dt */
+    int ode_const;                 /* 1: ode depends on none of t, x, z (CasADi sparsity), so it is
+                                      constant between the samples of u and xd: the co-simulation
+                                      step integrates it exactly, x += h * xdot */
     int nvars;
     const fm_variable *vars;       /* sorted by value reference, vars[0] is time */
 
@@ -110,8 +117,15 @@ typedef struct {
      *                                              of (xdot, y) along (dx, du, dp) at fixed xd,
      *                                              z eliminated by the implicit function theorem
      *   adj    (t, x, u, p, z, xd, bxdot, by)    -> (bx, bu, bp) the transpose of fwd
+     *   jac    (t, x, u, p, z, xd)               -> (J)         d xdot / d x, nx x nx column major
+     *                                              (z eliminated; NULL: columns from fwd)
+     *   closed (t, x, u, p, zguess, xd)          -> (z)         closed-form solution of resid = 0
+     *                                              (NULL: none; derived from the structure of the
+     *                                              residuals, see closed_form.py; zguess picks
+     *                                              between roots where no branch indicator does);
+     *                                              checked like a Newton result, Newton the fallback
      */
-    fm_kernel branch, solve, resid, ode, out, asserts, update, fwd, adj;
+    fm_kernel branch, solve, resid, ode, out, asserts, update, fwd, adj, closed, jac;
 
     const double *solver_start;    /* FM_SOLVER_COUNT default solver settings */
 

@@ -6,8 +6,9 @@
  * and getting values by value reference, evaluation of the model (Newton
  * solve of the implicit unknowns z with a parameter homotopy as fallback,
  * then assertions, ode and outputs), initialization, the two co-simulation
- * integrators (explicit Dormand-Prince 5(4) and the L-stable Rosenbrock
- * method RODAS3 for stiff models), the sample instants of discrete-time states,
+ * integrators (explicit Dormand-Prince 5(4), the L-stable Rosenbrock
+ * method RODAS3 and the extrapolated linearly implicit Euler method for stiff
+ * models), the sample instants of discrete-time states,
  * directional and adjoint derivatives and FMU states (copy, restore,
  * serialization).
  *
@@ -30,6 +31,7 @@
 #define FM_MAX_HOMOTOPY    64   /* largest number of parameter-homotopy substeps */
 #define FM_NSTAGE           7   /* Dormand-Prince stages */
 #define FM_ROS_NSTAGE       4   /* RODAS3 stages */
+#define FM_EX_COLS          8   /* columns of the linearly implicit Euler extrapolation */
 #define FM_STATE_VERSION    3   /* format version of serialized FMU states */
 /* Inputs (and state values set with fmiSetReal/fmiSetFloat64) may exceed a
  * bound by FM_BOUND_TOL * max(1, |bound|) silently; beyond that the value is
@@ -88,6 +90,7 @@ struct fm_instance {
     double *xd0, *xdn;          /* discrete states at the step start, after an update */
     double *jac, *lu;           /* nx * nx, column major: d xdot / d x and the LU factors */
     double *ros_u[FM_ROS_NSTAGE], *ros_ft, *ros_f, *ros_y, *ros_rhs;
+    double *ex_row[2][FM_EX_COLS], *ex_y, *ex_d, *ex_f;   /* extrapolation tableau rows, substeps */
     int *piv;                   /* nx row interchanges of the LU factorization */
     long n_accepted, n_rejected, n_jac;   /* statistics of the current fm_do_step */
     double *dx, *du, *dp, *dxdot, *dy, *bx, *bu, *bp;
@@ -100,6 +103,8 @@ struct fm_instance {
     double *block;              /* all double vectors above live in here */
 
     unsigned char *warned;      /* nvars: a bound violation of this variable was reported */
+    int *bounded, nbounded;     /* indices of the calculated variables with a bound (check_bounds) */
+    double **value;             /* nvars: where the value of vars[i] is held (var_ptr, once) */
     struct fm_fmu_state *states;  /* FMU states of this instance not yet freed (a list) */
 
     char msg[768];              /* reason of the last evaluation failure */
@@ -293,7 +298,7 @@ fm_status fm_set_debug_logging(fm_instance *I, const char *func, int on, size_t 
 /* variables                                                                */
 /* ======================================================================== */
 
-static const fm_variable *find_var(const fm_model *m, unsigned int vr) {
+static const fm_variable *find_var_sorted(const fm_model *m, unsigned int vr) {
     int lo = 0, hi = m->nvars - 1;
     while (lo <= hi) {
         int mid = (lo + hi) / 2;
@@ -301,6 +306,14 @@ static const fm_variable *find_var(const fm_model *m, unsigned int vr) {
         if (m->vars[mid].vr < vr) lo = mid + 1; else hi = mid - 1;
     }
     return NULL;
+}
+
+/* The variable of value reference vr, or NULL. The generator numbers the
+ * variables 0, 1, 2, ...: then vars[vr] is the one (O(1)); any other
+ * numbering is found by bisection (vars is sorted by value reference). */
+static inline const fm_variable *find_var(const fm_model *m, unsigned int vr) {
+    if (vr < (unsigned int)m->nvars && m->vars[vr].vr == vr) return &m->vars[vr];
+    return find_var_sorted(m, vr);
 }
 
 static const fm_variable *lookup(fm_instance *I, const char *func, unsigned int vr) {
@@ -362,6 +375,18 @@ static int newton(fm_instance *I, double t, const double *x, const double *p,
     const double *args[6];
     base_args(I, args, &t, x, p, zguess);
     if (call(I, &I->m->solve, args, 6, &zout, 1)) return 0;
+    return all_finite(zout, I->m->nz);
+}
+
+/* The closed-form solution (fm_model.closed) at (t, x, p), the guess passed
+ * for the choice between roots; 0 if the model has none or it is not finite
+ * (e.g. a negative square-root argument: the caller falls back to Newton). */
+static int closed_form(fm_instance *I, double t, const double *x, const double *p,
+                       const double *zguess, double *zout) {
+    const double *args[6];
+    if (!I->m->closed.eval) return 0;
+    base_args(I, args, &t, x, p, zguess);
+    if (call(I, &I->m->closed, args, 6, &zout, 1)) return 0;
     return all_finite(zout, I->m->nz);
 }
 
@@ -433,6 +458,9 @@ static int continuation(fm_instance *I, double t0, const double *x0, const doubl
 /* Solve 0 = resid(t, x, u, p, z) for z on the model's solution branch,
  * warm-started from z; on success z is overwritten with the solution, else z
  * is unchanged and I->msg says why. In order:
+ *  0. the closed-form solution, if the model has one (fm_model.closed), kept
+ *     when it passes the same checks as a Newton result (residuals within
+ *     tolerance, on the branch);
  *  1. Newton from z (the last solution: the usual case of a small step);
  *  2. continuation from the last solution on the branch (the anchor) in
  *     2, 4, ..., FM_MAX_HOMOTOPY substeps, when 1 failed or converged on
@@ -447,6 +475,11 @@ static int solve_z(fm_instance *I, double t, const double *x, double *z) {
 
     if (nz == 0) return 0;
 
+    if (closed_form(I, t, x, I->p, z, I->ztry) && converged(I, t, x, I->p, I->ztry, &worst, &worst_r) &&
+        on_branch(I, t, x, I->p, I->ztry, &which)) {
+        memcpy(z, I->ztry, (size_t)nz * sizeof(double));
+        return 0;
+    }
     ok = newton(I, t, x, I->p, z, I->ztry);
     if (converged(I, t, x, I->p, I->ztry, &worst, &worst_r) && ok) {
         if (on_branch(I, t, x, I->p, I->ztry, &which)) {
@@ -585,13 +618,12 @@ static int update_quiet(fm_instance *I) {
 static fm_status check_bounds(fm_instance *I, const char *func) {
     const fm_model *m = I->m;
     fm_status st = FM_OK;
-    int i;
-    for (i = 0; i < m->nvars; i++) {
+    int j;
+    for (j = 0; j < I->nbounded; j++) {
+        int i = I->bounded[j];
         const fm_variable *v = &m->vars[i];
         double val;
-        if (v->kind != FM_STATE && v->kind != FM_DERIVATIVE && v->kind != FM_OUTPUT &&
-            v->kind != FM_DISCRETE) continue;
-        if ((!v->has_min && !v->has_max) || I->warned[i]) continue;
+        if (I->warned[i]) continue;
         val = *var_ptr(I, v);
         if (v->has_min && val < v->min - 1e-12 * (1.0 + fabs(v->min))) {
             fm_log(I, FM_WARNING, "%s: %s = %g is below its minimum %g at t = %g "
@@ -682,7 +714,7 @@ static const char *check_model(const fm_model *m) {
 fm_instance *fm_instantiate(int fmi, fm_type type, const char *func, const char *instance_name,
                             const char *token, const fm_callbacks *cb, int logging_on) {
     const fm_model *m = &FM_MODEL;
-    const fm_kernel *kernels[9];
+    const fm_kernel *kernels[11];
     long long sz_arg = 9, sz_res = 3, sz_iw = 0, sz_w = 0;
     size_t nd, off = 0;
     const char *bad;
@@ -713,6 +745,7 @@ fm_instance *fm_instantiate(int fmi, fm_type type, const char *func, const char 
     kernels[nk++] = &m->branch; kernels[nk++] = &m->solve; kernels[nk++] = &m->resid;
     kernels[nk++] = &m->ode; kernels[nk++] = &m->out; kernels[nk++] = &m->asserts;
     kernels[nk++] = &m->update; kernels[nk++] = &m->fwd; kernels[nk++] = &m->adj;
+    kernels[nk++] = &m->closed; kernels[nk++] = &m->jac;
     for (i = 0; i < nk; i++) {
         long long a = 0, r = 0, iw = 0, w = 0;
         if (!kernels[i]->eval || !kernels[i]->work) continue;
@@ -742,7 +775,8 @@ fm_instance *fm_instantiate(int fmi, fm_type type, const char *func, const char 
        + 3u * m->nx + 2u * m->nu + 2u * m->np + m->ny                 /* dx dxdot bx du bu dp bp dy */
        + 3u * m->nd                                                   /* xd xd0 xdn */
        + 2u * (size_t)m->nx * (size_t)m->nx + (4u + FM_ROS_NSTAGE) * m->nx  /* jac lu, ros_* */
-       + 3u * m->nx + m->np + m->nz + (size_t)m->nb;                  /* anc_x xk x_default anc_p anc_z bv */
+       + 3u * m->nx + m->np + m->nz + (size_t)m->nb                   /* anc_x xk x_default anc_p anc_z bv */
+       + (2u * FM_EX_COLS + 3u) * m->nx;                              /* ex_row[][], ex_y ex_d ex_f */
     I->name = (char *)fm_alloc(cb, strlen(instance_name) + 1, 1);
     I->block = (double *)fm_alloc(cb, nd, sizeof(double));
     I->vx = (const fm_variable **)fm_alloc(cb, 2u * m->nx + m->nu + m->np + m->ny + m->nd,
@@ -753,7 +787,10 @@ fm_instance *fm_instantiate(int fmi, fm_type type, const char *func, const char 
     I->w = (double *)fm_alloc(cb, (size_t)sz_w, sizeof(double));
     I->piv = (int *)fm_alloc(cb, (size_t)m->nx, sizeof(int));
     I->warned = (unsigned char *)fm_alloc(cb, (size_t)m->nvars, 1);
-    if (!I->name || !I->block || !I->vx || !I->arg || !I->res || !I->iw || !I->w || !I->piv || !I->warned) {
+    I->bounded = (int *)fm_alloc(cb, (size_t)m->nvars, sizeof(int));
+    I->value = (double **)fm_alloc(cb, (size_t)m->nvars, sizeof(double *));
+    if (!I->name || !I->block || !I->vx || !I->arg || !I->res || !I->iw || !I->w || !I->piv || !I->warned ||
+        !I->bounded || !I->value) {
         log_early(early, instance_name, "%s: out of memory", func);
         fm_free_instance(I);
         return NULL;
@@ -776,6 +813,8 @@ fm_instance *fm_instantiate(int fmi, fm_type type, const char *func, const char 
     TAKE(I->ros_ft, m->nx); TAKE(I->ros_f, m->nx); TAKE(I->ros_y, m->nx); TAKE(I->ros_rhs, m->nx);
     TAKE(I->anc_x, m->nx); TAKE(I->xk, m->nx); TAKE(I->x_default, m->nx); TAKE(I->anc_p, m->np);
     TAKE(I->anc_z, m->nz); TAKE(I->bv, m->nb);
+    for (i = 0; i < 2 * FM_EX_COLS; i++) TAKE(I->ex_row[i / FM_EX_COLS][i % FM_EX_COLS], m->nx);
+    TAKE(I->ex_y, m->nx); TAKE(I->ex_d, m->nx); TAKE(I->ex_f, m->nx);
 #undef TAKE
 
     I->vdx = I->vx + m->nx;
@@ -794,6 +833,10 @@ fm_instance *fm_instantiate(int fmi, fm_type type, const char *func, const char 
         case FM_DISCRETE:   I->vxd[v->index] = v; break;
         default: break;
         }
+        if ((v->kind == FM_STATE || v->kind == FM_DERIVATIVE || v->kind == FM_OUTPUT ||
+             v->kind == FM_DISCRETE) && (v->has_min || v->has_max))
+            I->bounded[I->nbounded++] = i;
+        I->value[i] = var_ptr(I, v);
     }
     set_start_values(I);
     return I;
@@ -818,6 +861,8 @@ void fm_free_instance(fm_instance *I) {
     fm_dealloc(&cb, I->w);
     fm_dealloc(&cb, I->piv);
     fm_dealloc(&cb, I->warned);
+    fm_dealloc(&cb, I->bounded);
+    fm_dealloc(&cb, (void *)I->value);
     fm_dealloc(&cb, I);
 }
 
@@ -984,12 +1029,13 @@ static fm_status settable(fm_instance *I, const char *func, const fm_variable *v
         return FM_ERROR;
     }
     if (v->kind == FM_SOLVER && v->index == FM_SOLVER_METHOD) {
-        if (value != 0 && value != 1) {
-            fm_log(I, FM_ERROR, "%s: %s = %g must be 0 (Dormand-Prince 5(4), explicit) or 1 (RODAS3, "
-                   "L-stable Rosenbrock method for stiff models)", func, v->name, value);
+        if (value != 0 && value != 1 && value != 2) {
+            fm_log(I, FM_ERROR, "%s: %s = %g must be 0 (Dormand-Prince 5(4), explicit), 1 (RODAS3, "
+                   "L-stable Rosenbrock method for stiff models) or 2 (extrapolated linearly implicit "
+                   "Euler, for stiff models)", func, v->name, value);
             return FM_ERROR;
         }
-        if (value == 1 && !I->m->fwd.eval) {
+        if (value >= 1 && !I->m->fwd.eval && !I->m->jac.eval) {
             fm_log(I, FM_ERROR, "%s: %s = 1 needs the Jacobian, but this model provides no directional "
                    "derivatives", func, v->name);
             return FM_ERROR;
@@ -1009,6 +1055,7 @@ static fm_status settable(fm_instance *I, const char *func, const fm_variable *v
 fm_status fm_set_real(fm_instance *I, const char *func, const unsigned int vr[], size_t n,
                       const double value[]) {
     fm_status st = FM_OK;
+    int calls;
     size_t i;
     /* check everything first: a rejected call changes nothing (the warned
      * flags of a rejected call stay set: its warnings were delivered) */
@@ -1020,11 +1067,12 @@ fm_status fm_set_real(fm_instance *I, const char *func, const unsigned int vr[],
         if (si > FM_WARNING) return FM_ERROR;
         if (si > st) st = si;
     }
+    calls = fm_logging_calls(I);
     for (i = 0; i < n; i++) {
         const fm_variable *v = find_var(I->m, vr[i]);
-        *var_ptr(I, v) = value[i];
+        *I->value[v - I->m->vars] = value[i];
         if (v->kind == FM_SOLVER) I->solver_set[v->index] = 1;
-        fm_log_call(I, "%s: %s = %.17g", func, v->name, value[i]);
+        if (calls) fm_log_call(I, "%s: %s = %.17g", func, v->name, value[i]);
     }
     if (n > 0) I->dirty = 1;
     return st;
@@ -1033,21 +1081,25 @@ fm_status fm_set_real(fm_instance *I, const char *func, const unsigned int vr[],
 fm_status fm_get_real(fm_instance *I, const char *func, const unsigned int vr[], size_t n,
                       double value[]) {
     fm_status st = FM_OK;
-    int need = 0;
+    int need = 0, calls;
     size_t i;
+    if (I->dirty) {   /* calculated values requested? then evaluate first */
+        for (i = 0; i < n; i++) {
+            const fm_variable *v = lookup(I, func, vr[i]);
+            if (!v) return FM_ERROR;
+            if (v->kind == FM_DERIVATIVE || v->kind == FM_OUTPUT) need = 1;
+        }
+        if (need) {
+            st = fm_refresh(I, func);
+            if (st > FM_WARNING) return st;
+        }
+    }
+    calls = fm_logging_calls(I);
     for (i = 0; i < n; i++) {
         const fm_variable *v = lookup(I, func, vr[i]);
         if (!v) return FM_ERROR;
-        if (v->kind == FM_DERIVATIVE || v->kind == FM_OUTPUT) need = 1;
-    }
-    if (need) {
-        st = fm_refresh(I, func);
-        if (st > FM_WARNING) return st;
-    }
-    for (i = 0; i < n; i++) {
-        const fm_variable *v = find_var(I->m, vr[i]);
-        value[i] = *var_ptr(I, v);
-        fm_log_call(I, "%s: %s = %.17g", func, v->name, value[i]);
+        value[i] = *I->value[v - I->m->vars];
+        if (calls) fm_log_call(I, "%s: %s = %.17g", func, v->name, value[i]);
     }
     return st;
 }
@@ -1186,34 +1238,60 @@ static double first_step(const fm_instance *I) {
     return (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
 }
 
+/* 1 (I->msg set) if the internal step number `steps` of this fmiDoStep exceeds
+ * FM_MAX_STEPS (every integrator). */
+static int out_of_steps(fm_instance *I, int steps, double tend, double t, double h) {
+    if (steps <= FM_MAX_STEPS) return 0;
+    snprintf(I->msg, sizeof I->msg, "more than %d internal steps needed between t = %g and %g "
+             "(reached t = %g with step size %g)", FM_MAX_STEPS, I->t, tend, t, h);
+    return 1;
+}
+
+/* A trial step failed (I->msg says why): count it, retry with a quarter of the
+ * step; 1 (I->msg set) if that is below hmin (every integrator). */
+static int retry_smaller(fm_instance *I, double *h, double hmin, double t) {
+    char why[sizeof I->msg];
+    I->n_rejected++;
+    *h *= 0.25;
+    if (*h >= hmin) return 0;
+    memcpy(why, I->msg, sizeof why);
+    snprintf(I->msg, sizeof I->msg, "%.700s (step size underflow at t = %g)", why, t);
+    return 1;
+}
+
+/* A trial step of a stiff method is accepted: x5, the stage z's and f there
+ * (ros_f) become the current point. */
+static void accept_point(fm_instance *I) {
+    memcpy(I->x, I->x5, (size_t)I->m->nx * sizeof(double));
+    memcpy(I->z, I->zs, (size_t)I->m->nz * sizeof(double));
+    memcpy(I->k[0], I->ros_f, (size_t)I->m->nx * sizeof(double));
+    I->n_accepted++;
+}
+
+/* 1 (I->msg set) if the next step size h fell below hmin before tend. */
+static int underflow(fm_instance *I, double h, double hmin, double t, double tend, double err) {
+    if (!(h < hmin && t < tend)) return 0;
+    snprintf(I->msg, sizeof I->msg, "step size underflow at t = %g (h = %g, error norm %g)", t, h, err);
+    return 1;
+}
+
 /* Integrate I->x, I->z from I->t to tend with Dormand-Prince 5(4).
  * Returns 1 with I->msg on failure. */
 static int integrate_dp(fm_instance *I, double tend) {
     const fm_model *m = I->m;
     int nx = m->nx, steps = 0;
     double t = I->t, h = I->h_next, err;
-    char why[sizeof I->msg];
 
     memcpy(I->k[0], I->xdot, (size_t)nx * sizeof(double));   /* f(t, x): I is up to date */
     if (!(h > 0)) h = first_step(I);
     while (t < tend) {
         double hmin = 16 * DBL_EPSILON * fmax(1.0, fabs(t)), fac;
         int last = 0;
-        if (++steps > FM_MAX_STEPS) {
-            snprintf(I->msg, sizeof I->msg, "more than %d internal steps needed between t = %g and %g "
-                     "(reached t = %g with step size %g)", FM_MAX_STEPS, I->t, tend, t, h);
-            return 1;
-        }
+        if (out_of_steps(I, ++steps, tend, t, h)) return 1;
         if (t + h > tend - hmin) { h = tend - t; last = 1; }
         memcpy(I->zs, I->z, (size_t)m->nz * sizeof(double));
         if (dp_step(I, t, h, &err)) {           /* a stage failed: retry smaller */
-            memcpy(why, I->msg, sizeof why);
-            I->n_rejected++;
-            h *= 0.25;
-            if (h < hmin) {
-                snprintf(I->msg, sizeof I->msg, "%.700s (step size underflow at t = %g)", why, t);
-                return 1;
-            }
+            if (retry_smaller(I, &h, hmin, t)) return 1;
             continue;
         }
         fac = err > 0 ? fmin(5.0, fmax(0.2, 0.9 * pow(err, -0.2))) : 5.0;
@@ -1227,10 +1305,7 @@ static int integrate_dp(fm_instance *I, double tend) {
             I->n_rejected++;
         }
         h *= fac;
-        if (h < hmin && t < tend) {
-            snprintf(I->msg, sizeof I->msg, "step size underflow at t = %g (h = %g, error norm %g)", t, h, err);
-            return 1;
-        }
+        if (underflow(I, h, hmin, t, tend, err)) return 1;
     }
     I->t = tend;
     I->h_next = h;
@@ -1316,15 +1391,32 @@ static void lu_solve(const double *a, int n, const int *piv, double *b) {
     }
 }
 
-/* I->jac = d xdot / d x at (t, x, z), exact, one column per call of the fwd
- * kernel (z eliminated there by the implicit function theorem). Returns 1
- * with I->msg set on failure. */
+/* I->jac = d xdot / d x at (t, x, z), exact: one call of the generated jac
+ * kernel, or (models without it) one column per call of the fwd kernel (z
+ * eliminated there by the implicit function theorem). Returns 1 with I->msg
+ * set on failure. */
 static int jacobian(fm_instance *I, double t, const double *x, const double *z) {
     const fm_model *m = I->m;
     const double *args[9];
     double *res[2];
     char buf[32];
     int nx = m->nx, i, j;
+    if (m->jac.eval) {   /* the generated Jacobian kernel: all columns in one call */
+        base_args(I, args, &t, x, I->p, z);
+        if (call(I, &m->jac, args, 6, &I->jac, 1)) {
+            snprintf(I->msg, sizeof I->msg, "the Jacobian could not be evaluated at t = %g", t);
+            return 1;
+        }
+        for (j = 0; j < nx; j++)
+            for (i = 0; i < nx; i++)
+                if (!isfinite(I->jac[i + (size_t)j * nx])) {
+                    snprintf(I->msg, sizeof I->msg, "the Jacobian element d der(%s) / d %s is not finite at "
+                             "t = %g", xname(I, i, buf, sizeof buf), I->vx[j] ? I->vx[j]->name : "?", t);
+                    return 1;
+                }
+        I->n_jac++;
+        return 0;
+    }
     memset(I->dx, 0, (size_t)nx * sizeof(double));
     memset(I->du, 0, (size_t)m->nu * sizeof(double));
     memset(I->dp, 0, (size_t)m->np * sizeof(double));
@@ -1426,22 +1518,19 @@ static int integrate_ros(fm_instance *I, double tend) {
     const fm_model *m = I->m;
     int nx = m->nx, steps = 0, fresh = 1;
     double t = I->t, h = I->h_next, err;
-    char why[sizeof I->msg];
 
     memcpy(I->k[0], I->xdot, (size_t)nx * sizeof(double));   /* f(t, x): I is up to date */
     if (!(h > 0)) h = first_step(I);
     while (t < tend) {
         double hmin = 16 * DBL_EPSILON * fmax(1.0, fabs(t)), fac, tn;
         int last = 0;
-        if (++steps > FM_MAX_STEPS) {
-            snprintf(I->msg, sizeof I->msg, "more than %d internal steps needed between t = %g and %g "
-                     "(reached t = %g with step size %g)", FM_MAX_STEPS, I->t, tend, t, h);
-            return 1;
-        }
+        if (out_of_steps(I, ++steps, tend, t, h)) return 1;
         if (t + h > tend - hmin) { h = tend - t; last = 1; }
         if (fresh) {   /* a new point: its Jacobian and time derivative */
             memcpy(I->zs, I->z, (size_t)m->nz * sizeof(double));
-            if (jacobian(I, t, I->x, I->z) || time_derivative(I, t, I->x, I->k[0])) return 1;
+            if (jacobian(I, t, I->x, I->z)) return 1;
+            if (!m->ode_uses_t) memset(I->ros_ft, 0, (size_t)nx * sizeof(double));   /* df/dt = 0 */
+            else if (time_derivative(I, t, I->x, I->k[0])) return 1;
             fresh = 0;
         }
         memcpy(I->zs, I->z, (size_t)m->nz * sizeof(double));
@@ -1449,39 +1538,157 @@ static int integrate_ros(fm_instance *I, double tend) {
         /* a trial fails if a stage or f at the new point (the next stage 1) fails */
         if (ros_step(I, t, h, &err) ||
             (err <= 1 && evaluate_stage(I, tn, I->x5, I->zs, I->ros_f))) {
-            memcpy(why, I->msg, sizeof why);
-            I->n_rejected++;
-            h *= 0.25;
-            if (h < hmin) {
-                snprintf(I->msg, sizeof I->msg, "%.700s (step size underflow at t = %g)", why, t);
-                return 1;
-            }
+            if (retry_smaller(I, &h, hmin, t)) return 1;
             continue;
         }
         fac = err > 0 ? fmin(5.0, fmax(0.2, 0.9 * pow(err, -1.0 / 3))) : 5.0;
         if (err <= 1) {                         /* accept */
             t = tn;
-            memcpy(I->x, I->x5, (size_t)nx * sizeof(double));
-            memcpy(I->z, I->zs, (size_t)m->nz * sizeof(double));
-            memcpy(I->k[0], I->ros_f, (size_t)nx * sizeof(double));
-            I->n_accepted++;
+            accept_point(I);
             fresh = 1;
         } else {
             I->n_rejected++;
         }
         h *= fac;
-        if (h < hmin && t < tend) {
-            snprintf(I->msg, sizeof I->msg, "step size underflow at t = %g (h = %g, error norm %g)", t, h, err);
-            return 1;
-        }
+        if (underflow(I, h, hmin, t, tend, err)) return 1;
     }
     I->t = tend;
     I->h_next = h;
     return 0;
 }
 
-/* Integrate I->x, I->z from I->t to tend with the method cs_method selects. */
+/* ======================================================================== */
+/* co-simulation: extrapolated linearly implicit Euler, for stiff models    */
+/* ======================================================================== */
+
+/* The linearly implicit Euler method with polynomial extrapolation (the
+ * method of Deuflhard's LIMEX and of SEULEX; E. Hairer, G. Wanner, Solving
+ * Ordinary Differential Equations II, 2nd ed., section IV.9). Over a macro
+ * step H from (t, x), column j (j = 0, 1, ...) of the tableau takes n_j = j + 1
+ * substeps of size h = H / n_j,
+ *     (I - h J) d_i = h (f(t_i, y_i) + h df/dt),   y_{i+1} = y_i + d_i,
+ * with J = df/dx (the generated Jacobian kernel) and df/dt computed once at
+ * (t, x) and reused by every substep of every column (df/dt only where der(x)
+ * depends on t). Each substep is L-stable (stiff components are damped, not
+ * amplified). The columns' results T_j0 = y_{n_j} have error expansions in
+ * powers of h; the Aitken-Neville recursion
+ *     T_{j,k} = T_{j,k-1} + (T_{j,k-1} - T_{j-1,k-1}) / (n_j / n_{j-k} - 1)
+ * eliminates them, T_jj is of order j + 1. Columns are added until the
+ * scaled difference |T_jj - T_j,j-1| (the error estimate of T_j,j-1, the same
+ * norm as the other methods, cs_rtol) is within tolerance; then T_jj is taken
+ * (*cols = n_j). If FM_EX_COLS columns do not reach it, the step is rejected.
+ * The next step size is H * 0.9 err^(-1/cols) (between H / 10 and 4 H; no
+ * growth when nearly all columns were needed). */
+static int ex_step(fm_instance *I, double t, double H, int *cols, double *err) {
+    const fm_model *m = I->m;
+    int nx = m->nx, j, k, i, sub, bad;
+    size_t nn = (size_t)nx * (size_t)nx;
+    char buf[32];
+    *err = INFINITY;
+    for (j = 0; j < FM_EX_COLS; j++) {
+        int n = j + 1;
+        double h = H / n, e = 0;
+        double **cur = I->ex_row[j % 2], **prev = I->ex_row[(j + 1) % 2];
+        for (i = 0; i < (int)nn; i++) I->lu[i] = -h * I->jac[i];
+        for (i = 0; i < nx; i++) I->lu[i + (size_t)i * nx] += 1;
+        if ((bad = lu_factor(I->lu, nx, I->piv)) != 0) {
+            snprintf(I->msg, sizeof I->msg, "the extrapolation iteration matrix I - h J is singular (column %d) "
+                     "at t = %g with h = %g", bad - 1, t, h);
+            return 1;
+        }
+        memcpy(I->ex_y, I->x, (size_t)nx * sizeof(double));
+        for (sub = 0; sub < n; sub++) {
+            const double *f = I->k[0];
+            if (sub > 0) {
+                if (evaluate_stage(I, t + sub * h, I->ex_y, I->zs, I->ex_f)) return 1;
+                f = I->ex_f;
+            }
+            for (i = 0; i < nx; i++) I->ex_d[i] = h * (f[i] + (m->ode_uses_t ? h * I->ros_ft[i] : 0.0));
+            lu_solve(I->lu, nx, I->piv, I->ex_d);
+            for (i = 0; i < nx; i++) I->ex_y[i] += I->ex_d[i];
+        }
+        memcpy(cur[0], I->ex_y, (size_t)nx * sizeof(double));
+        for (k = 1; k <= j; k++) {
+            double den = (double)n / (double)(n - k) - 1.0;
+            for (i = 0; i < nx; i++) cur[k][i] = cur[k - 1][i] + (cur[k - 1][i] - prev[k - 1][i]) / den;
+        }
+        *cols = n;
+        if (j == 0) continue;
+        for (i = 0; i < nx; i++) {
+            double d = cur[j][i] - cur[j - 1][i];
+            double sc = atol_of(I, i) + I->s[FM_SOLVER_RTOL] * fmax(fabs(I->x[i]), fabs(cur[j][i]));
+            if (!isfinite(cur[j][i])) {
+                snprintf(I->msg, sizeof I->msg, "%s is not finite after an extrapolation step at t = %g "
+                         "with h = %g", xname(I, i, buf, sizeof buf), t, H);
+                return 1;
+            }
+            e += (d / sc) * (d / sc);
+        }
+        *err = sqrt(e / nx);
+        if (*err <= 1) {
+            memcpy(I->x5, cur[j], (size_t)nx * sizeof(double));
+            return 0;
+        }
+    }
+    return 0;
+}
+
+/* Integrate I->x, I->z from I->t to tend with the extrapolation method (J and
+ * df/dt once per accepted point, reused by a rejected trial; the same failure
+ * handling as integrate_ros). Returns 1 with I->msg on failure. */
+static int integrate_ex(fm_instance *I, double tend) {
+    const fm_model *m = I->m;
+    int nx = m->nx, steps = 0, fresh = 1, cols = 0;
+    double t = I->t, H = I->h_next, err, fac;
+
+    memcpy(I->k[0], I->xdot, (size_t)nx * sizeof(double));   /* f(t, x): I is up to date */
+    if (!(H > 0)) H = tend - t;
+    while (t < tend) {
+        double hmin = 16 * DBL_EPSILON * fmax(1.0, fabs(t)), tn;
+        int last = 0;
+        if (out_of_steps(I, ++steps, tend, t, H)) return 1;
+        if (t + H > tend - hmin) { H = tend - t; last = 1; }
+        if (fresh) {
+            memcpy(I->zs, I->z, (size_t)m->nz * sizeof(double));
+            if (jacobian(I, t, I->x, I->z) || (m->ode_uses_t && time_derivative(I, t, I->x, I->k[0])))
+                return 1;
+            fresh = 0;
+        }
+        memcpy(I->zs, I->z, (size_t)m->nz * sizeof(double));
+        tn = last ? tend : t + H;
+        if (ex_step(I, t, H, &cols, &err) ||
+            (err <= 1 && evaluate_stage(I, tn, I->x5, I->zs, I->ros_f))) {
+            if (retry_smaller(I, &H, hmin, t)) return 1;
+            continue;
+        }
+        fac = err > 0 ? fmin(4.0, fmax(0.1, 0.9 * pow(err, -1.0 / cols))) : 4.0;
+        if (err <= 1) {                         /* accept */
+            t = tn;
+            accept_point(I);
+            fresh = 1;
+            H *= cols < FM_EX_COLS - 1 ? fac : fmin(fac, 1.0);
+        } else {
+            I->n_rejected++;
+            H *= fmin(fac, 0.5);
+        }
+        if (underflow(I, H, hmin, t, tend, err)) return 1;
+    }
+    I->t = tend;
+    I->h_next = H;
+    return 0;
+}
+
+/* Integrate I->x, I->z from I->t to tend with the method cs_method selects;
+ * exactly in one step where der(x) depends on none of t, x, z (fm_model.ode_const:
+ * it is constant over the step, I->xdot is its value). */
 static int integrate(fm_instance *I, double tend) {
+    if (I->m->ode_const) {
+        int i;
+        for (i = 0; i < I->m->nx; i++) I->x[i] += (tend - I->t) * I->xdot[i];
+        I->t = tend;
+        return 0;
+    }
+    if (I->s[FM_SOLVER_METHOD] == 2) return integrate_ex(I, tend);
     return I->s[FM_SOLVER_METHOD] == 1 ? integrate_ros(I, tend) : integrate_dp(I, tend);
 }
 
@@ -1542,6 +1749,20 @@ static int sample_until(fm_instance *I, double tend) {
     }
 }
 
+/* Bring what the integrator needs at the start of a step up to date. A model
+ * with discrete states needs everything (its first sample uses z and y).
+ * Otherwise the outputs at the start are not needed (they are evaluated at
+ * the end of the step): only xdot, after the Newton solve (and the
+ * assertions) if xdot depends on z; nothing without continuous states. The
+ * instance stays dirty: the end of the step evaluates everything. */
+static int step_start(fm_instance *I) {
+    const fm_model *m = I->m;
+    if (!I->dirty || m->nd > 0) return update_quiet(I);
+    if (m->nx == 0) return 0;
+    if (m->ode_uses_z) return evaluate_at(I, I->t, I->x, I->z, I->xdot, NULL, 0);
+    return evaluate_stage(I, I->t, I->x, I->z, I->xdot);
+}
+
 fm_status fm_do_step(fm_instance *I, const char *func, double tc, double h) {
     const fm_model *m = I->m;
     double t0 = I->t, h0 = I->h_next;
@@ -1583,7 +1804,7 @@ fm_status fm_do_step(fm_instance *I, const char *func, double tc, double h) {
     /* inputs are held constant over the step; integration starts from a
      * consistent point (t, x, z, xdot); the sample instants in [t, t + h)
      * split it (sample_until); outputs are evaluated at t + h */
-    fail = update_quiet(I);
+    fail = step_start(I);
     if (!fail && m->nd > 0) fail = sample_until(I, t0 + h);
     if (!fail && m->nx > 0) fail = integrate(I, t0 + h);
     if (!fail && !all_finite(I->x, m->nx)) {
@@ -1613,8 +1834,9 @@ fm_status fm_do_step(fm_instance *I, const char *func, double tc, double h) {
         return FM_DISCARD;
     }
     I->last_ok_time = I->t;
-    if (m->nx > 0)
+    if (m->nx > 0 && fm_logging_calls(I))
         fm_log_call(I, "%s: %s, %ld internal steps accepted, %ld rejected, %ld Jacobians", func,
+                    I->s[FM_SOLVER_METHOD] == 2 ? "extrapolated linearly implicit Euler" :
                     I->s[FM_SOLVER_METHOD] == 1 ? "RODAS3" : "Dormand-Prince 5(4)",
                     I->n_accepted, I->n_rejected, I->n_jac);
     st = check_bounds(I, func);
@@ -1939,7 +2161,8 @@ static int invalid_payload(const fm_instance *I, const double *v, char *why, siz
         snprintf(why, len, "cs_rtol = %g is outside [%g, %g]", v[off_s + FM_SOLVER_RTOL], FM_RTOL_MIN, FM_RTOL_MAX);
         return 1;
     }
-    if (!is_flag(v[off_s + FM_SOLVER_METHOD]) || (v[off_s + FM_SOLVER_METHOD] == 1 && !m->fwd.eval)) {
+    if (!(is_flag(v[off_s + FM_SOLVER_METHOD]) || v[off_s + FM_SOLVER_METHOD] == 2.0) ||
+        (v[off_s + FM_SOLVER_METHOD] >= 1 && !m->fwd.eval && !m->jac.eval)) {
         snprintf(why, len, "cs_method = %g is not a method of this FMU", v[off_s + FM_SOLVER_METHOD]);
         return 1;
     }
