@@ -259,3 +259,26 @@ def test_benchmark_harnesses_agree_with_the_fmu(fmu_dir):
     base = benchmark.rk4(fd, 1e-3, 100, 100, 1, inputs=ins, trace=True)
     ref = _finger_reference(catalog.build("FingerDynamics"), 150, 1e-3, _finger_inputs)[:100]
     assert np.max(np.abs(base.trace[:, 4:7] - ref[:, 3:6])) <= 1e-8
+
+
+def test_pinocchio_aba_matches_the_casadi_model():
+    """The finger's Euler-Lagrange model (CasADi AD of the energies) against Pinocchio's
+    articulated-body algorithm from the same masses, centres of mass and inertias."""
+    import os
+    from fingersim.benchmark import rigid_body
+    if not rigid_body.available():
+        if os.environ.get("CI") == "true":
+            pytest.fail("Pinocchio (pin, the bench extra) is not installed")
+        pytest.skip("Pinocchio (pin) not installed")
+    from fingersim.models.finger_dynamics import default_parameters
+    m = catalog.build("FingerDynamics")
+    p = default_parameters()
+    model, data = rigid_body.finger_model(p)
+    ode = m.functions()["ode"]
+    d = m.defaults()
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        th, om, tau = rng.uniform(-1.2, 0.3, 3), rng.uniform(-3, 3, 3), rng.uniform(-0.05, 0.05, 3)
+        xdot = np.array(ode(0, np.concatenate([th, om]), list(tau) + [0.0] * 6, d["p"], d["z"], d["xd"])).ravel()
+        acc = rigid_body.forward_dynamics(model, data, p, th, om, tau)
+        assert np.max(np.abs(acc - xdot[3:])) <= 1e-12 * np.max(np.abs(xdot[3:]))

@@ -11,9 +11,10 @@ CPU time per communication step and taking the median of repeated runs:
   runtime: the closed-form (or Newton) position solve and the outputs, per
   step at the state the FMU reached (the floor of the FMU's own arithmetic).
 
-:func:`cs_step`, :func:`rk4` and :func:`kernels` compile them (with the C
-compiler of the linux64 platform and the FMU's own sources where a model's
-kernels are needed) and return :class:`Run` results.
+:class:`Harness` compiles one of them for an FMU (with gcc, the compiler of the
+linux64 binaries, and the FMU's own sources where a model's kernels are needed)
+and runs it as often as asked; :func:`cs_step`, :func:`rk4` and :func:`kernels`
+are one-off runs. Each returns a :class:`Run`.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from fmpy import read_model_description
 from ..errors import ComputationError
 from ..export.fmu.builder import fmi_header_dir
 
-__all__ = ["Run", "cs_step", "rk4", "kernels", "BenchmarkError"]
+__all__ = ["Run", "Harness", "cs_step", "rk4", "kernels", "BenchmarkError"]
 
 #: flags of the harnesses (those of the FMU binaries, -O2)
 FLAGS = ("-O2", "-std=c99", "-Wall", "-Wextra", "-Werror")
@@ -87,97 +88,112 @@ def _arguments(pairs):
     return out
 
 
-def cs_step(fmu_path, h, steps, repeats=5, inputs=(), outputs=(), settings=(), trace=False):
-    """Time the FMI 3 CS FMU ``fmu_path`` stepped from C.
+class Harness:
+    """A compiled harness of one FMU, kept (with the unpacked FMU) until :meth:`close`.
 
-    Parameters
-    ----------
-    fmu_path : path
-        An FMI 3 FMU with a linux64 (x86_64-linux) binary.
-    h : float
-        Communication step size.
-    steps, repeats : int
-        Steps per run; timed runs (their median is reported).
-    inputs : sequence of (name, amplitude, frequency)
-        Inputs set every step to ``amplitude * cos(frequency * t)``.
-    outputs : sequence of str
-        Variables read every step (default: every output).
-    settings : sequence of (name, value)
-        Values set in initialization mode (solver settings, parameters).
-    trace : bool
-        Also record every step (one more, untimed run).
-
-    Returns
-    -------
-    Run
+    ``kind`` is ``"cs_step"``, ``"rk4_ode"`` or ``"kernels"`` (the module text);
+    the last two are compiled with the FMU's own generated sources.
     """
-    md = read_model_description(str(fmu_path))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    outputs = list(outputs) or [v.name for v in md.modelVariables if v.causality == "output"]
-    with tempfile.TemporaryDirectory(prefix="fingersim_bench_") as tmp:
-        tmp = Path(tmp)
-        exe = _compile([_source("cs_step.c")], tmp / "cs_step", libs=("-ldl", "-lm"))
-        root = _unpack(fmu_path, tmp / "fmu")
-        lib = root / "binaries" / "x86_64-linux" / f"{md.coSimulation.modelIdentifier}.so"
-        csv = tmp / "trace.csv"
-        args = ([exe, lib, md.instantiationToken, repr(h), steps, repeats, csv if trace else "-"]
-                + _arguments([("set", [(vr[n], v) for n, v in settings]),
-                              ("input", [(vr[n], a, w) for n, a, w in inputs]),
-                              ("out", [vr[n] for n in outputs])]))
+
+    def __init__(self, kind, fmu_path):
+        if kind not in ("cs_step", "rk4_ode", "kernels"):
+            raise ValueError(f"unknown harness {kind!r}")
+        self.kind = kind
+        self.md = read_model_description(str(fmu_path))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self._tmp = tempfile.TemporaryDirectory(prefix="fingersim_bench_")
+        self.dir = Path(self._tmp.name)
+        root = _unpack(fmu_path, self.dir / "fmu")
+        ident = self.md.coSimulation.modelIdentifier
+        self.library = root / "binaries" / "x86_64-linux" / f"{ident}.so"
+        src = root / "sources"
+        units = [] if kind == "cs_step" else [src / f"{ident}_kernels.c", src / f"{ident}_model.c"]
+        self.exe = _compile([_source(kind + ".c"), *units], self.dir / kind, include=[src],
+                            libs=("-ldl", "-lm") if kind == "cs_step" else ("-lm",))
+
+    def close(self):
+        self._tmp.cleanup()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def _inputs_index(self):
+        return {v.name: i for i, v in enumerate(v for v in self.md.modelVariables if v.causality == "input")}
+
+    def cs_step(self, h, steps, repeats=5, inputs=(), outputs=(), settings=(), trace=False):
+        """Time the FMU's CS step from C (``cs_step`` harness).
+
+        Parameters
+        ----------
+        h : float
+            Communication step size.
+        steps, repeats : int
+            Steps per run; timed runs (their median is reported).
+        inputs : sequence of (name, amplitude, frequency)
+            Inputs set every step to ``amplitude * cos(frequency * t)``.
+        outputs : sequence of str
+            Variables read every step (default: every output).
+        settings : sequence of (name, value)
+            Values set in initialization mode (solver settings, parameters).
+        trace : bool
+            Also record every step (one more, untimed run).
+
+        Returns
+        -------
+        Run
+        """
+        outputs = list(outputs) or [v.name for v in self.md.modelVariables if v.causality == "output"]
+        csv = self.dir / "trace.csv"
+        args = ([self.exe, self.library, self.md.instantiationToken, repr(h), steps, repeats,
+                 csv if trace else "-"]
+                + _arguments([("set", [(self.vr[n], v) for n, v in settings]),
+                              ("input", [(self.vr[n], a, w) for n, a, w in inputs]),
+                              ("out", [self.vr[n] for n in outputs])]))
         return _run(args, csv if trace else None)
 
-
-def _model_sources(fmu_path, tmp):
-    root = _unpack(fmu_path, tmp / "fmu")
-    ident = read_model_description(str(fmu_path)).coSimulation.modelIdentifier
-    return root / "sources", [root / "sources" / f"{ident}_kernels.c", root / "sources" / f"{ident}_model.c"]
-
-
-def rk4(fmu_path, h, steps, substeps, repeats=5, inputs=(), trace=False):
-    """Time RK4 with ``substeps`` per step on the generated ODE of the FMU's model.
-
-    ``inputs`` are ``(name, amplitude, frequency)`` as for :func:`cs_step`; the
-    recorded values are the states.
-    """
-    md = read_model_description(str(fmu_path))
-    index = {v.name: i for i, v in enumerate(v for v in md.modelVariables if v.causality == "input")}
-    with tempfile.TemporaryDirectory(prefix="fingersim_bench_") as tmp:
-        tmp = Path(tmp)
-        src, units = _model_sources(fmu_path, tmp)
-        exe = _compile([_source("rk4_ode.c"), *units], tmp / "rk4_ode", include=[src])
-        csv = tmp / "trace.csv"
-        args = ([exe, repr(h), steps, substeps, repeats, csv if trace else "-"]
+    def rk4(self, h, steps, substeps, repeats=5, inputs=(), trace=False):
+        """Time RK4 with ``substeps`` per step on the generated ODE (``rk4_ode`` harness);
+        ``inputs`` as for :meth:`cs_step`; the recorded values are the states."""
+        index = self._inputs_index()
+        csv = self.dir / "trace.csv"
+        args = ([self.exe, repr(h), steps, substeps, repeats, csv if trace else "-"]
                 + _arguments([("input", [(index[n], a, w) for n, a, w in inputs])]))
         return _run(args, csv if trace else None)
 
+    def kernels(self, states, inputs_at, repeats=5):
+        """Time the generated kernels alone (``kernels`` harness): per point the implicit
+        solve (closed form where the model has one, else Newton) and the outputs.
 
-def kernels(fmu_path, states, inputs_at, repeats=5):
-    """Time the generated kernels alone: per step, the implicit solve (closed form where the
-    model has one, else Newton) and the outputs, at given states and inputs.
+        ``states`` (points x nx) and ``inputs_at`` (points x nu) give the points; the
+        returned :class:`Run` holds the last point's outputs and every point's in ``trace``.
+        """
+        states = np.atleast_2d(np.asarray(states, dtype=float))
+        inputs_at = np.atleast_2d(np.asarray(inputs_at, dtype=float))
+        np.savetxt(self.dir / "points.csv", np.hstack([states, inputs_at]), delimiter=",", fmt="%.17g")
+        csv = self.dir / "trace.csv"
+        return _run([self.exe, self.dir / "points.csv", states.shape[1], inputs_at.shape[1], repeats, csv],
+                    csv)
 
-    Parameters
-    ----------
-    fmu_path : path
-        The FMU whose shipped sources are compiled with the harness.
-    states : array (steps, nx)
-        The states of each step (e.g. an FMU run's trace).
-    inputs_at : array (steps, nu)
-        The inputs of each step.
 
-    Returns
-    -------
-    Run
-        ``final`` holds the outputs of the last step; ``trace`` every step's outputs.
-    """
-    states = np.atleast_2d(np.asarray(states, dtype=float))
-    inputs_at = np.atleast_2d(np.asarray(inputs_at, dtype=float))
-    with tempfile.TemporaryDirectory(prefix="fingersim_bench_") as tmp:
-        tmp = Path(tmp)
-        src, units = _model_sources(fmu_path, tmp)
-        exe = _compile([_source("kernels.c"), *units], tmp / "kernels", include=[src])
-        np.savetxt(tmp / "points.csv", np.hstack([states, inputs_at]), delimiter=",", fmt="%.17g")
-        csv = tmp / "trace.csv"
-        return _run([exe, tmp / "points.csv", states.shape[1], inputs_at.shape[1], repeats, csv], csv)
+def cs_step(fmu_path, *args, **kw):
+    """One :meth:`Harness.cs_step` run of a fresh harness."""
+    with Harness("cs_step", fmu_path) as hn:
+        return hn.cs_step(*args, **kw)
+
+
+def rk4(fmu_path, *args, **kw):
+    """One :meth:`Harness.rk4` run of a fresh harness."""
+    with Harness("rk4_ode", fmu_path) as hn:
+        return hn.rk4(*args, **kw)
+
+
+def kernels(fmu_path, *args, **kw):
+    """One :meth:`Harness.kernels` run of a fresh harness."""
+    with Harness("kernels", fmu_path) as hn:
+        return hn.kernels(*args, **kw)
 
 
 def harness_sources():
