@@ -17,6 +17,7 @@ integrator beside its cost, against a tight reference:
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -26,7 +27,7 @@ from scipy.integrate import solve_ivp
 from .. import catalog
 from . import Harness, rigid_body
 
-__all__ = ["linkage", "stiff", "cvodes_reference", "LINKAGE_INPUT", "STIFF_CASES"]
+__all__ = ["linkage", "stiff", "cvodes_reference", "report_lines", "run_all", "LINKAGE_INPUT", "STIFF_CASES"]
 
 #: the linkage's input, set every step: omega = A cos(W t)
 LINKAGE_INPUT = [("omega", -0.4, 1.0)]
@@ -225,3 +226,20 @@ def report_lines(link, stiff_results, master=None):
               f"FMUs {master['bare_us_per_step']:.1f} us: {master['ratio']:.2f}x (results bit-identical: "
               f"{master['identical']}).", ""]
     return L
+
+
+def run_all(fmu_dir, steps=2400, stiff_steps=200, rounds=5, python_steps=40, master=True):
+    """Every C-side row in one run: ``(metrics, report lines)``.
+
+    The linkage against its floor, FingerDynamics and DCMotor 1 ms steps (every
+    integrator with its error), and the master overhead
+    (:func:`fingersim.cosim.bench.master_overhead`) unless ``master`` is False.
+    """
+    from ..cosim.bench import master_overhead
+    fmu_dir = Path(fmu_dir)
+    link = linkage(fmu_dir, steps=steps, rounds=rounds)
+    stiff_results = [stiff(fmu_dir, n, steps=stiff_steps, rounds=rounds, python_steps=python_steps)
+                     for n in STIFF_CASES]
+    over = master_overhead(fmu_dir, rounds=rounds) if master else None
+    metrics = {"linkage": link, "stiff": {r["model"]: r for r in stiff_results}, "master": over}
+    return metrics, report_lines(link, stiff_results, over)

@@ -1095,6 +1095,12 @@ fm_status fm_get_real(fm_instance *I, const char *func, const unsigned int vr[],
         }
     }
     calls = fm_logging_calls(I);
+    if (!calls) {   /* the common case: value references numbered as generated, no trace */
+        const fm_model *m = I->m;
+        for (i = 0; i < n && vr[i] < (unsigned int)m->nvars && m->vars[vr[i]].vr == vr[i]; i++)
+            value[i] = *I->value[vr[i]];
+        if (i == n) return st;
+    }
     for (i = 0; i < n; i++) {
         const fm_variable *v = lookup(I, func, vr[i]);
         if (!v) return FM_ERROR;
