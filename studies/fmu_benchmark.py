@@ -18,6 +18,13 @@ The report gives microseconds per step and the ratios
 ``fmu_cs / casadi_direct`` and ``(fmu_cs - fmpy_overhead)`` (the FMU's own
 cost). Timings are wall-clock on the machine that runs the study; the
 ratios, not the absolute numbers, are what carries over.
+
+Then the C side, measured in the same run (:mod:`fingersim.benchmark.side_by_side`,
+thread CPU time, interleaved rounds): the UnderactuatedFinger CS step driven
+from C against its floor (the generated kernels alone), 1 ms steps of the
+stiff models with every FMU integrator beside RK4 with 100 substeps in C,
+scipy's ``solve_ivp`` and Pinocchio's ABA with RK4 (errors against CVODES
+beside the costs), and the master's overhead against a bare ctypes loop.
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ import numpy as np
 
 from fingersim.fmurun import fmu_path
 from fingersim.catalog import MODELS
+from fingersim.benchmark import side_by_side
 from fingersim.runner import StudyResult
 
 REPEATS = 5
@@ -81,7 +89,7 @@ def _time_casadi(model, steps):
     return (time.perf_counter() - t0) / steps
 
 
-def main(out_dir, fmu_dir="fmu"):
+def main(out_dir, fmu_dir="fmu", rounds=3):
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows = {}
@@ -111,9 +119,11 @@ def main(out_dir, fmu_dir="fmu"):
         L.append(f"| {name} | {r['step_s']:g} | {r['fmu_cs_us']:.1f} | {r['fmpy_overhead_us']:.1f} | "
                  f"{r['fmu_own_us']:.1f} | {r['casadi_direct_us']:.1f} | {r['ratio_fmu_to_casadi']:.2f} | "
                  f"{r['ratio_fmu_own_to_casadi']:.2f} |")
-    L += ["", "The FMU step integrates the states over the step (adaptive Dormand-Prince) and "
+    L += ["", "The FMU step integrates the states over the step (with the FMU's default method) and "
           "solves the implicit unknowns at the end of the step (and at every stage when the "
           "derivatives depend on them), so it does more work than one CasADi output "
           "evaluation; a ratio below 1 means the compiled step is cheaper than calling the "
           "model from Python even so.", ""]
-    return StudyResult(rows, "\n".join(L))
+    c_side, lines = side_by_side.run_all(Path(fmu_dir), rounds=rounds, python_steps=20)
+    L += lines
+    return StudyResult({"fmpy": rows, "c_side": c_side}, "\n".join(L))

@@ -19,6 +19,7 @@ two seconds to import).
 :func:`simulate`               direct CasADi simulation of a model
 :func:`compose`                connected models as one model
 :func:`build_fmu`              a model as an FMU (FMI 2 or 3)
+:func:`build_fmus`             several FMUs, sharing the compiled runtime and kernels
 :func:`write_modelica`         models as the Modelica package FingerSim
 :func:`linearize`              a model at an operating point as a ``control.StateSpace``
 :func:`design_lqr`             discrete LQR with integral action (``VelocityDesign``)
@@ -55,6 +56,7 @@ _API = {
     "compose": "fingersim.compose",
     "Example": "fingersim.compose",
     "build_fmu": "fingersim.export.fmu.builder",
+    "build_fmus": "fingersim.export.fmu.builder",
     "write_modelica": "fingersim.catalog",
     "linearize": "fingersim.control.linearize",
     "fmu_linearize": "fingersim.control.linearize",
@@ -87,7 +89,7 @@ if TYPE_CHECKING:   # for type checkers and IDEs; at run time the names load on 
     from .cosim.master import System
     from .cosim.single import simulate_cs
     from .errors import ComputationError, DefinitionError, FingersimError, UserError
-    from .export.fmu.builder import build_fmu
+    from .export.fmu.builder import build_fmu, build_fmus
     from .model import Model
     from .runner import run_study
     from .simulate import simulate
