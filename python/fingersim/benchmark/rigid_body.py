@@ -22,6 +22,7 @@ __all__ = ["available", "finger_model", "forward_dynamics", "rk4_run"]
 def available():
     """True if Pinocchio is installed."""
     try:
+        # deferred: Pinocchio is optional (the bench extra) and heavy to import
         import pinocchio  # noqa: F401
     except ImportError:
         return False
@@ -33,6 +34,7 @@ def finger_model(p):
 
     ``p`` maps the FingerDynamics parameter names (``m1 I1 L1 b1x b1y ... g``) to values.
     """
+    # deferred: Pinocchio is optional (the bench extra)
     import pinocchio as pin
     model = pin.Model()
     parent = 0
@@ -50,6 +52,7 @@ def finger_model(p):
 
 def forward_dynamics(model, data, p, theta, omega, tau):
     """Joint accelerations by ABA, the model's springs and dampers as joint torques."""
+    # deferred: Pinocchio is optional (the bench extra)
     import pinocchio as pin
     k = np.array([p["k1"], p["k2"], p["k3"]])
     c = np.array([p["c1"], p["c2"], p["c3"]])

@@ -25,6 +25,7 @@ from fmpy import read_model_description
 from scipy.integrate import solve_ivp
 
 from .. import catalog
+from ..cosim.bench import master_overhead
 from . import Harness, rigid_body
 
 __all__ = ["linkage", "stiff", "cvodes_reference", "report_lines", "run_all", "LINKAGE_INPUT", "STIFF_CASES"]
@@ -235,7 +236,6 @@ def run_all(fmu_dir, steps=2400, stiff_steps=200, rounds=5, python_steps=40, mas
     integrator with its error), and the master overhead
     (:func:`fingersim.cosim.bench.master_overhead`) unless ``master`` is False.
     """
-    from ..cosim.bench import master_overhead
     fmu_dir = Path(fmu_dir)
     link = linkage(fmu_dir, steps=steps, rounds=rounds)
     stiff_results = [stiff(fmu_dir, n, steps=stiff_steps, rounds=rounds, python_steps=python_steps)
