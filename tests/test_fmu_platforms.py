@@ -54,11 +54,9 @@ ME_SUBSTEPS = 10
 SAME_SIMULATION = 1e-10
 #: cases where BOUND is not met, with the measured value and the reason (strict xfail: a pass fails)
 KNOWN_EXCEEDANCES = {
-    ("win64", "FingerDynamics", "cs"):
-        "measured 3.8e-12 of the range of der(omega_dip), during the stiff initial transient "
-        "(t < 1 ms, accelerations up to 267 rad/s2): MinGW-w64's statically linked sin/cos/pow "
-        "(x87-based) differ from glibc's by 1-5 ulp in about 0.1 % of calls, and the transient "
-        "amplifies rounding differences of the states to about 1e-9 rad/s2 in the accelerations",
+    # none at present: win64 FingerDynamics Co-Simulation measured 3.8e-12 with Dormand-Prince
+    # (its stiff initial transient amplified MinGW's last-bit libm differences); with the stiff
+    # default (cs_method 2) it agrees within 1.0e-13
 }
 
 
