@@ -429,35 +429,37 @@ class Model:
         return self._outputs[name]
 
     # ----------------------------------------------------------- expressions
-    def substitute_linear(self, exprs):
+    def substitute_linear(self, exprs, blocks=False):
         """Replace every linear unknown in ``exprs`` by its solve ``A \\ b``.
 
         The linear systems are eliminated in reverse declaration order, so a
-        system may use the unknowns of earlier ones.
+        system may use the unknowns of earlier ones. ``blocks``: solve each by
+        :func:`block_solve` (the FMU kernels), else by CasADi's dense solve.
         """
         out = ca.SX(exprs)
         for ls in reversed(self.linear_systems):
             v = ca.vertcat(*[self._by_name[n].sym for n in ls.names])
-            sol = block_solve(ls.A, ls.b)
+            sol = block_solve(ls.A, ls.b) if blocks else ca.solve(ls.A, ls.b)
             out = ca.substitute(out, v, sol)
         return out
 
-    def explicit(self):
+    def explicit(self, blocks=False):
         """Return ``(xdot, y, r)`` with all linear unknowns eliminated.
 
-        Each is a column vector over ``t, x, u, p, z``.
+        Each is a column vector over ``t, x, u, p, z``; ``blocks`` as for
+        :meth:`substitute_linear`.
         """
         xdot = ca.vertcat(*[self._der[v.name] for v in self.states]) if self.states else ca.SX(0, 1)
         y = ca.vertcat(*[self._outputs[v.name] for v in self.outputs]) if self.outputs else ca.SX(0, 1)
         r = ca.vertcat(*[e for e, _ in self.residuals]) if self.residuals else ca.SX(0, 1)
-        both = self.substitute_linear(ca.vertcat(xdot, y))
+        both = self.substitute_linear(ca.vertcat(xdot, y), blocks)
         return both[: xdot.shape[0]], both[xdot.shape[0]:], r
 
-    def update_expr(self):
+    def update_expr(self, blocks=False):
         """Sample update of the discrete states (column vector, linear unknowns eliminated)."""
         if not self.discretes:
             return ca.SX(0, 1)
-        return self.substitute_linear(ca.vertcat(*[self._update[v.name] for v in self.discretes]))
+        return self.substitute_linear(ca.vertcat(*[self._update[v.name] for v in self.discretes]), blocks)
 
     def start_expr(self):
         """Initial states as an expression of the parameters (column vector)."""
@@ -469,19 +471,21 @@ class Model:
     def assertion_expr(self):
         return ca.vertcat(*[a.condition for a in self.assertions]) if self.assertions else ca.SX(0, 1)
 
-    def functions(self):
+    def functions(self, blocks=False):
         """CasADi Functions of the model with ``(t, x, u, p, z, xd)`` arguments.
 
         Returns a dict with ``'ode'``, ``'out'``, ``'resid'``, ``'start'``,
         ``'asserts'``, ``'update'``; each maps ``(t, x, u, p, z, xd)`` to one
-        column vector.
+        column vector. ``blocks``: the linear systems solved by
+        :func:`block_solve` (what the FMU kernels use; equal to the dense
+        solve up to rounding), else by CasADi's dense solve.
         """
         args = [self.t, self.vec("state"), self.vec("input"), self.vec("parameter"), self.vec("implicit"),
                 self.vec("discrete")]
         names = ["t", "x", "u", "p", "z", "xd"]
-        xdot, y, r = self.explicit()
+        xdot, y, r = self.explicit(blocks)
         return {
-            "update": ca.Function("update", args, [self.update_expr()], names, ["xd_next"]),
+            "update": ca.Function("update", args, [self.update_expr(blocks)], names, ["xd_next"]),
             "ode": ca.Function("ode", args, [xdot], names, ["xdot"]),
             "out": ca.Function("out", args, [y], names, ["y"]),
             "resid": ca.Function("resid", args, [r], names, ["r"]),

@@ -14,7 +14,7 @@ def symbolic_system(model):
     expressions ``xdot y r a xdn dz dxdot dy`` (all column vectors; ``xdn``
     is the sample update of the discrete states ``xd``).
     """
-    fun = model.functions()
+    fun = model.functions(blocks=True)   # the linear systems solved block by block
     nx, nu, npar, nz, nd = (len(model.states), len(model.inputs), len(model.parameters),
                             len(model.implicits), len(model.discretes))
     t = ca.SX.sym("t")
