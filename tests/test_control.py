@@ -10,6 +10,7 @@ import control as ct
 from fingersim import control as fc
 from fingersim import designs as presets
 from fingersim.catalog import MODELS, build
+from fingersim.errors import UnknownParameterError, UnknownVariableError
 from fingersim.models import dcmotor, linkage
 from fingersim.simulate import simulate
 
@@ -98,12 +99,15 @@ def test_subsets_frozen_states_and_bad_names():
     p = dcmotor.DEFAULTS
     dc_gain = p["kt"] / (p["kt"] ** 2 + p["R"] * p["b"]) / p["ratio"]
     assert float(np.real(ct.dcgain(sys))) == pytest.approx(dc_gain, rel=1e-12)
-    with pytest.raises(fc.LinearizationError, match="no input 'volts'"):
+    # unknown names: one error class per kind of name, a user mistake (exit 2), one message form
+    with pytest.raises(UnknownVariableError, match="DCMotor: unknown input 'volts'; did you mean 'voltage'"):
         fc.linearize(motor, inputs=["volts"])
-    with pytest.raises(fc.LinearizationError, match="no output or state 'speed'"):
+    with pytest.raises(UnknownVariableError, match="DCMotor: unknown output or state 'speed'"):
         fc.linearize(motor, outputs=["speed"])
-    with pytest.raises(fc.LinearizationError, match="no parameter named 'K'; known: R, Lm"):
+    with pytest.raises(UnknownParameterError, match=r"unknown parameter 'K'; did you mean 'kt'\? \(known: R, Lm"):
         fc.linearize(motor, p={"K": 1.0})
+    with pytest.raises(UnknownParameterError, match="DCMotor: unknown parameter 'kT'; did you mean 'kt'"):
+        dcmotor.build({"kT": 1.0})
 
 
 def test_dcmotor_defaults_reach_the_linkage_speeds():

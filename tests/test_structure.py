@@ -203,6 +203,38 @@ def test_exceptions_keep_their_builtin_bases():
     assert issubclass(UnknownModelError, KeyError)
 
 
+def test_every_unknown_name_is_one_error_with_one_message_form():
+    """An unknown model, study, parameter, variable or instance name: a subclass of
+    UnknownNameError (a user mistake, a KeyError), with the owner, a suggestion and the list."""
+    from fingersim import catalog, cosim, runner
+    from fingersim.errors import UnknownNameError, UnknownParameterError
+    from fingersim.models import dcmotor, finger_dynamics, grasp_object, hand_kinematics, linkage
+    simulate = importlib.import_module("fingersim.simulate")   # the module (fingersim.simulate is the function)
+    names = [c for c in _exception_classes() if c.__name__.startswith("Unknown") or "ParameterError" in c.__name__]
+    assert len(names) >= 8
+    for c in names:
+        assert issubclass(c, UnknownNameError) and issubclass(c, KeyError) and c.exit_status == 2, c
+    cases = [
+        (lambda: catalog.build("DCmotor"), "unknown model 'DCmotor'; did you mean 'DCMotor'?"),
+        (lambda: runner.load_study("linkage_kinematic"), "did you mean 'linkage_kinematics'?"),
+        (lambda: dcmotor.build({"Rr": 1.0}), "DCMotor: unknown parameter 'Rr'; did you mean 'R'?"),
+        (lambda: grasp_object.build(stiffness=1.0), "GraspObject: unknown parameter 'stiffness'"),
+        (lambda: linkage.build(masses={"m_crnk": 1.0}), "did you mean 'm_crank'?"),
+        (lambda: finger_dynamics.parameter_values({"m4": 1.0}), "finger dynamics: unknown parameter 'm4'"),
+        (lambda: hand_kinematics.build(params={"nope": 1.0}), "hand kinematics: unknown parameter 'nope'"),
+        (lambda: simulate.Simulator(dcmotor.build(), {"Lmm": 1.0}), "DCMotor: unknown parameter 'Lmm'; did you "
+                                                                     "mean 'Lm'?"),
+    ]
+    for call, text in cases:
+        with pytest.raises(UnknownNameError) as e:
+            call()
+        assert text in str(e.value) and "(known: " in str(e.value), str(e.value)
+        assert str(e.value).count("\n") == 0 and not str(e.value).startswith(("'", '"'))
+    assert issubclass(cosim.UnknownVariableError, UnknownNameError)
+    assert isinstance(UnknownParameterError.of("x", [], where="M"), UnknownParameterError)
+    assert str(UnknownParameterError.of("x", [], where="M")) == "M: unknown parameter 'x' (there are none)"
+
+
 def test_every_module_imports_alone():
     for m in pkgutil.walk_packages(fingersim.__path__, "fingersim."):
         if not m.name.endswith("__main__"):

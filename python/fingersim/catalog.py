@@ -20,7 +20,7 @@ from pathlib import Path
 
 from . import hand
 from .compose import Example
-from .errors import UserError
+from .errors import UnknownNameError
 from .export.modelica import Layout, package_files, write_package
 from .model import Model
 from .models import coupling, dcmotor, finger_dynamics, grasp_object, hand_kinematics, linkage, sources
@@ -29,8 +29,10 @@ __all__ = ["MODELS", "LAYOUT", "build", "build_all", "names", "examples", "defau
            "modelica_files", "write_modelica", "UnknownModelError", "CONTROLLER_STEP"]
 
 
-class UnknownModelError(UserError, KeyError):
+class UnknownModelError(UnknownNameError):
     """A model name that the catalog does not have."""
+
+    kind = "model"
 
 
 def default_velocity_controller() -> Model:
@@ -124,7 +126,7 @@ def build(name: str) -> Model:
     try:
         builder = MODELS[name]
     except KeyError:
-        raise UnknownModelError(f"unknown model {name!r}; known: {', '.join(MODELS)}") from None
+        raise UnknownModelError.of(name, MODELS) from None
     return builder()
 
 

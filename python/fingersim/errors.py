@@ -21,7 +21,11 @@ built-in bases (``ValueError``, ``KeyError``, ``RuntimeError``,
 
 from __future__ import annotations
 
-__all__ = ["FingersimError", "UserError", "DefinitionError", "ComputationError"]
+import difflib
+from collections.abc import Iterable
+
+__all__ = ["FingersimError", "UserError", "DefinitionError", "ComputationError", "UnknownNameError",
+           "UnknownParameterError", "UnknownVariableError"]
 
 
 class FingersimError(Exception):
@@ -43,3 +47,62 @@ class DefinitionError(FingersimError):
 
 class ComputationError(FingersimError):
     """Building, solving or simulating failed."""
+
+
+class UnknownNameError(UserError, KeyError):
+    """A name (model, study, parameter, variable, instance) that does not exist where it was used.
+
+    Every "unknown ..." mistake of fingersim is one of its subclasses and
+    reads the same way: build it with :meth:`of`, which names the owner,
+    suggests the closest known name and lists the known ones.
+    """
+
+    #: what kind of name the class stands for, as the message says it
+    kind = "name"
+
+    @classmethod
+    def of(cls, name, known: Iterable = (), where: str | None = None, kind: str | None = None):
+        """The error for ``name``, not one of ``known`` (of ``where``, e.g. a model name).
+
+        Parameters
+        ----------
+        name : str
+            The name that was asked for.
+        known : iterable of str
+            The names that exist there (listed in the message; the closest is suggested).
+        where : str, optional
+            The owner of the names (a model, an instance, an FMU), put in front.
+        kind : str, optional
+            The kind of name, instead of the class's :attr:`kind`.
+
+        Returns
+        -------
+        UnknownNameError
+            An instance of ``cls`` (raise it).
+        """
+        known = [str(k) for k in known]
+        msg = (f"{where}: " if where else "") + f"unknown {kind or cls.kind} {name!r}"
+        lower = {k.lower(): k for k in reversed(known)}      # case does not hide a near miss
+        close = difflib.get_close_matches(str(name).lower(), list(lower), n=1)
+        if close:
+            msg += f"; did you mean {lower[close[0]]!r}?"
+        msg += f" (known: {', '.join(known)})" if known else " (there are none)"
+        err = cls(msg)
+        err.name, err.known = name, known
+        return err
+
+    def __str__(self):
+        # KeyError would print the message in quotes
+        return str(self.args[0]) if self.args else ""
+
+
+class UnknownParameterError(UnknownNameError):
+    """A parameter name that the model (or FMU) does not have."""
+
+    kind = "parameter"
+
+
+class UnknownVariableError(UnknownNameError):
+    """A variable (input, output, state) name that the model, FMU or instance does not have."""
+
+    kind = "variable"

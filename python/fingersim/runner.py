@@ -24,7 +24,7 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 
-from .errors import UserError
+from .errors import UnknownNameError
 
 __all__ = ["STUDIES", "StudyResult", "UnknownStudyError", "load_study", "run_study", "write_json"]
 
@@ -37,11 +37,10 @@ STUDIES = ("linkage_kinematics", "finger_dynamics", "hand_kinematics", "prosthet
            "exoskeleton_velocity_control", "population_sweep", "fmu_benchmark")
 
 
-class UnknownStudyError(UserError, KeyError):
+class UnknownStudyError(UnknownNameError):
     """A study name that fingersim does not have."""
 
-    def __str__(self):
-        return str(self.args[0]) if self.args else ""
+    kind = "study"
 
 
 @dataclass
@@ -66,7 +65,7 @@ def load_study(name: str):
         If ``name`` is not one of :data:`STUDIES`.
     """
     if name not in STUDIES:
-        raise UnknownStudyError(f"unknown study {name!r}; known: {', '.join(STUDIES)}, all")
+        raise UnknownStudyError.of(name, STUDIES + ("all",))
     return importlib.import_module(f"fingersim.studies.{name}")
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .errors import ComputationError
+from .errors import ComputationError, UnknownParameterError
 
 __all__ = ["Simulator", "simulate", "SimulationError"]
 
@@ -40,7 +40,7 @@ class Simulator:
         p = dict(zip(names, model.defaults()["p"]))
         for k, v in (parameters or {}).items():
             if k not in p:
-                raise KeyError(f"{model.name} has no parameter {k!r}")
+                raise UnknownParameterError.of(k, p, where=model.name)
             p[k] = float(v)
         self.p = np.array([p[n] for n in names], dtype=float)
         self.u_names = [v.name for v in model.inputs]

@@ -14,6 +14,7 @@ from fmpy.fmi2 import FMU2Model
 from fmpy.fmi3 import FMU3Model
 
 from ..export.fmu.variables import model_token
+from ..errors import UnknownParameterError, UnknownVariableError
 from .exceptions import LinearizationError
 
 __all__ = ["Linearizer", "linearize", "trim", "fmu_linearize", "max_relative_difference"]
@@ -28,7 +29,8 @@ def _fill(kind, names, defaults, given):
     vals = dict(zip(names, (float(d) for d in defaults)))
     for k, v in (given or {}).items():
         if k not in vals:
-            raise LinearizationError(f"no {kind} named {k!r}; known: {', '.join(names) or 'none'}")
+            err = UnknownParameterError if kind == "parameter" else UnknownVariableError
+            raise err.of(k, names, kind=kind)
         v = float(v)
         if not math.isfinite(v):
             raise LinearizationError(f"{kind} {k} = {v} is not finite")
@@ -185,20 +187,19 @@ class Linearizer:
                 e[self.x_names.index(name)] = 1.0
                 Crows.append(e), Drows.append(np.zeros(len(self.u_names)))
             else:
-                raise LinearizationError(f"{m.name} has no output or state {name!r}; outputs: "
-                                         f"{', '.join(all_out) or 'none'}")
+                raise UnknownVariableError.of(name, list(all_out) + list(self.x_names), where=m.name,
+                                              kind="output or state")
         C = np.array(Crows).reshape(len(outputs), nx)
         D = np.array(Drows).reshape(len(outputs), len(self.u_names))
         inputs = list(self.u_names if inputs is None else inputs)
         for name in inputs:
             if name not in self.u_names:
-                raise LinearizationError(f"{m.name} has no input {name!r}; inputs: "
-                                         f"{', '.join(self.u_names) or 'none'}")
+                raise UnknownVariableError.of(name, self.u_names, where=m.name, kind="input")
         ui = [self.u_names.index(n) for n in inputs]
         B, D = B[:, ui], D[:, ui]
         for name in frozen:
             if name not in self.x_names:
-                raise LinearizationError(f"{m.name} has no state {name!r} to freeze")
+                raise UnknownVariableError.of(name, self.x_names, where=m.name, kind="state to freeze")
         keep = [i for i, n in enumerate(self.x_names) if n not in set(frozen)]
         A, B, C = A[np.ix_(keep, keep)], B[keep], C[:, keep]
         states = [self.x_names[i] for i in keep]
@@ -342,7 +343,7 @@ def fmu_linearize(fmu_path, x=None, u=None, p=None, outputs=None, inputs=None, s
     outputs = list(all_outputs if outputs is None else outputs)
     for n in list(inputs) + list(outputs) + list(x or {}) + list(u or {}) + list(p or {}):
         if n not in vr:
-            raise LinearizationError(f"{md.modelName}: the FMU has no variable {n!r}")
+            raise UnknownVariableError.of(n, vr, where=f"{md.modelName} (FMU)")
     tmp = tempfile.mkdtemp(prefix="fingersim_lin_")
     unzip = extract(str(fmu_path), tmp)
     kw = dict(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.modelExchange.modelIdentifier,
@@ -377,7 +378,7 @@ def fmu_linearize(fmu_path, x=None, u=None, p=None, outputs=None, inputs=None, s
             xv = np.array(get_real([vr[s] for s in states]), dtype=float)
             for k, v in (x or {}).items():
                 if k not in states:
-                    raise LinearizationError(f"{md.modelName}: {k!r} is not a state of the FMU")
+                    raise UnknownVariableError.of(k, states, where=f"{md.modelName} (FMU)", kind="state")
                 xv[states.index(k)] = float(v)
             xv = np.ascontiguousarray(xv)
             fmu.setContinuousStates(xv.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), len(xv))

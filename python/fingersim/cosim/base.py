@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import math
 
-from ..errors import ComputationError, FingersimError, UserError
+from .. import errors
+from ..errors import ComputationError, FingersimError, UnknownNameError, UserError
 
 __all__ = ["CosimError", "UnknownComponentError", "UnknownVariableError", "InvalidConnectionError",
            "AlgebraicLoopError", "ExperimentError", "BlockError", "NonFiniteError", "FMUError",
@@ -15,11 +16,11 @@ class CosimError(FingersimError):
     """Base class of every co-simulation error raised by this module."""
 
 
-class UnknownComponentError(CosimError, UserError):
+class UnknownComponentError(CosimError, UnknownNameError):
     """A name refers to an instance that is not in the system."""
 
 
-class UnknownVariableError(CosimError, UserError):
+class UnknownVariableError(CosimError, errors.UnknownVariableError):
     """A name refers to a variable an instance does not have (or not with that causality)."""
 
 

@@ -55,6 +55,7 @@ time constant Lm / R = 13 us.
 
 from __future__ import annotations
 
+from ..errors import UnknownParameterError
 from ..model import Model
 
 __all__ = ["build", "DEFAULTS", "NOMINAL_VOLTAGE"]
@@ -102,7 +103,7 @@ def build(params=None, voltage=NOMINAL_VOLTAGE):
     values = dict(DEFAULTS)
     for k, v in (params or {}).items():
         if k not in values:
-            raise KeyError(f"unknown DCMotor parameter {k!r}; known: {', '.join(values)}")
+            raise UnknownParameterError.of(k, values, where="DCMotor")
         values[k] = float(v)
     m = Model("DCMotor", "Permanent-magnet DC gear-motor (micro coreless motor with planetary gearhead)",
               start_time=0.0, stop_time=0.05, step_size=1e-5, documentation=__doc__)

@@ -73,7 +73,7 @@ import math
 import casadi as ca
 
 from ..model import Model
-from ..errors import UserError
+from ..errors import UnknownParameterError
 
 __all__ = ["build_dynamics", "build_inverse_dynamics", "default_parameters", "parameter_values",
            "kinematics", "energies", "lagrange_terms", "energy_functions", "PARAMETER_NAMES",
@@ -89,7 +89,7 @@ STANDARD_GRAVITY = 9.81
 JOINT_LIMITS_DEG = {"mcp": (-90.0, 40.0), "pip": (-110.0, 0.0), "dip": (-90.0, 5.0)}
 
 
-class FingerParameterError(UserError, KeyError):
+class FingerParameterError(UnknownParameterError):
     """An unknown parameter name was given to a finger-dynamics builder."""
 
 
@@ -150,7 +150,7 @@ def parameter_values(params=None):
     p = default_parameters()
     for k, v in (params or {}).items():
         if k not in p:
-            raise FingerParameterError(f"unknown finger parameter {k!r}; known: {', '.join(p)}")
+            raise FingerParameterError.of(k, p, where="finger dynamics")
         v = float(v)
         if not math.isfinite(v):
             raise ValueError(f"finger parameter {k} = {v} is not finite")

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import casadi as ca
 
+from ..errors import UnknownParameterError
 from ..model import Model
 
 __all__ = ["build", "OBJECTS", "DEFAULT_OBJECT", "REFERENCE_FORCE", "HERTZ_EXPONENT", "effective_stiffness",
@@ -121,7 +122,7 @@ def build(obj=DEFAULT_OBJECT, **overrides):
     values = dict(OBJECTS[obj] if isinstance(obj, str) else obj)
     for k, v in overrides.items():
         if k not in dict(_PARAMS_BY_NAME):
-            raise KeyError(f"unknown GraspObject parameter {k!r}; known: {', '.join(_PARAMS_BY_NAME)}")
+            raise UnknownParameterError.of(k, _PARAMS_BY_NAME, where="GraspObject")
         values[k] = float(v)
     m = Model("GraspObject", "Compliant disc-shaped object with Hunt-Crossley contact against the fingertip pad",
               start_time=0.0, stop_time=1.0, step_size=1e-3, documentation=__doc__)

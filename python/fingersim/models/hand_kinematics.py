@@ -64,7 +64,7 @@ import numpy as np
 from ..anthropometry import din33402, garrett_finger_length, garrett_hand, habib_kamal_phalanges
 from ..data import read_table
 from ..model import Model
-from ..errors import UserError
+from ..errors import UnknownParameterError
 
 __all__ = ["build", "mdh", "rot_x", "rot_z", "rot_y", "trans", "base_transform", "DIGITS", "FINGERS",
            "FINGER_JOINTS", "THUMB_JOINTS", "joint_names", "JOINT_NAMES", "static_ranges",
@@ -80,7 +80,7 @@ FINGER_JOINTS = ("cmc", "mcp_abd", "mcp", "pip", "dip")
 THUMB_JOINTS = ("tmc_abd", "tmc", "mcp", "ip")
 
 
-class HandParameterError(UserError, KeyError):
+class HandParameterError(UnknownParameterError):
     """An unknown parameter name or hand was given to the hand-kinematics builder."""
 
 
@@ -298,7 +298,7 @@ def parse_hand(hand=None):
         sex, pct = hand
     sex = {"male": "M", "female": "F", "m": "M", "f": "F"}.get(str(sex).lower(), sex)
     if sex not in ("M", "F"):
-        raise HandParameterError(f"hand sex must be 'M' or 'F', not {sex!r}")
+        raise HandParameterError.of(sex, ("M", "F"), kind="hand sex")
     return (sex, float(pct))
 
 
@@ -306,7 +306,7 @@ def _default_values(hand=None, phalanges="habib_kamal"):
     """name -> (value SI, description with source)."""
     sex, pct = parse_hand(hand)
     if phalanges not in ("habib_kamal", "buchholz"):
-        raise HandParameterError(f"phalanges must be 'habib_kamal' or 'buchholz', not {phalanges!r}")
+        raise HandParameterError.of(phalanges, ("habib_kamal", "buchholz"), kind="phalanges source")
     # percentile scaling: DIN 33402-2 total hand length ratio to the 50th percentile
     s = din33402("total hand length", "hand", sex, pct) / din33402("total hand length", "hand", sex, 50)
     cm = 0.01 * s
@@ -438,7 +438,7 @@ def _parameter_values(hand, phalanges, params):
     p = default_parameters(hand, phalanges)
     for k, v in (params or {}).items():
         if k not in p:
-            raise HandParameterError(f"unknown hand parameter {k!r}")
+            raise HandParameterError.of(k, p, where="hand kinematics")
         v = float(v)
         if not math.isfinite(v):
             raise ValueError(f"hand parameter {k} = {v} is not finite")

@@ -74,6 +74,7 @@ import casadi as ca
 import numpy as np
 
 from ..data import read_table
+from ..errors import UnknownParameterError
 from ..model import Model
 
 __all__ = ["build", "paper_table", "identify_geometry", "PAPER_STATED_GEOMETRY_MM",
@@ -403,7 +404,7 @@ def _load_path(m, g, q, J, phi_q, gamma_of, omega_in, omega_dot, geom, scale, ma
     values["g"] = G_STANDARD
     for k, v in (masses or {}).items():
         if k not in values:
-            raise KeyError(f"unknown load-path parameter {k!r}; known: {', '.join(values)}")
+            raise UnknownParameterError.of(k, values, where="UnderactuatedFinger load path")
         values[k] = float(v)
     p = {}
     for name, (unit, disp, desc) in _MASS_DESC.items():
