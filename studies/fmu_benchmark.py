@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fingersim.fmi import Instance
 from fingersim.fmurun import fmu_path
 from fingersim.catalog import MODELS
 from fingersim.benchmark import side_by_side
@@ -43,24 +44,13 @@ REPEATS = 5
 STEPS = 2000
 
 
-def _fmu3_slave(path):
-    from fmpy import extract, read_model_description
-    from fmpy.fmi3 import FMU3Slave
-    md = read_model_description(str(path))
-    d = extract(str(path))
-    fmu = FMU3Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
-                    instanceName="bench")
-    # the default experiment of some models leaves a documented range (e.g. FingerDynamics
-    # settling under gravity past theta_pip = 0): not the subject of a benchmark
-    fmu.instantiate(logMessage=lambda env, status, category, message: None)
-    return md, fmu
-
-
 def _time_fmu(path, steps, h):
-    md, fmu = _fmu3_slave(path)
+    # the default experiment of some models leaves a documented range (e.g. FingerDynamics
+    # settling under gravity past theta_pip = 0): not the subject of a benchmark, so no logging
+    inst = Instance(path, "CS", "bench", logging=False)
+    md, fmu = inst.md, inst.fmu
     outs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
-    fmu.enterInitializationMode(startTime=0.0)
-    fmu.exitInitializationMode()
+    inst.initialize(0.0)
     t = 0.0
     t0 = time.perf_counter()
     for _ in range(steps):
@@ -73,8 +63,7 @@ def _time_fmu(path, steps, h):
         fmu.getFloat64(outs[:1])
         fmu.getFloat64(outs)
     dt_over = (time.perf_counter() - t0) / steps
-    fmu.terminate()
-    fmu.freeInstance()
+    inst.free()
     return dt_step, dt_over
 
 

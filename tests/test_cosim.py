@@ -466,8 +466,12 @@ def test_fmu_discard_and_init_error_carry_the_fmus_message(version):
 def test_errors_are_cosim_errors():
     for cls in (cosim.UnknownComponentError, cosim.UnknownVariableError, cosim.InvalidConnectionError,
                 cosim.AlgebraicLoopError, cosim.ExperimentError, cosim.BlockError, cosim.NonFiniteError,
-                cosim.FMUError, cosim.SSPExportError):
+                cosim.SSPExportError):
         assert issubclass(cls, cosim.CosimError)
+    # a failing FMU call is the FMU wrapper's error, the same in the master and elsewhere
+    from fingersim.errors import ComputationError
+    from fingersim.fmi import FMUError
+    assert cosim.FMUError is FMUError and issubclass(FMUError, ComputationError)
 
 
 # ----------------------------------------------------------------------------- misc

@@ -129,7 +129,7 @@ def test_cs_only_model_refuses_model_exchange(fmu_dir, model, version):
     d = extract(str(path))
     messages = []
     if version == 2:
-        from fingersim.fmilog import fmi2_callbacks
+        from fingersim.fmi import fmi2_callbacks
         fmu = FMU2Model(guid=md.guid, unzipDirectory=d, modelIdentifier=model, instanceName="me")
         cb = fmi2_callbacks(lambda st, cat, msg: messages.append(msg))
         with pytest.raises(Exception, match="nstantiate"):

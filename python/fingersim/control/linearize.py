@@ -2,19 +2,16 @@
 
 from __future__ import annotations
 
-import ctypes
 import math
-import tempfile
 
 import casadi as ca
 import control
 import numpy as np
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Model
-from fmpy.fmi3 import FMU3Model
+from fmpy import read_model_description
 
 from ..export.fmu.variables import model_token
 from ..errors import UnknownParameterError, UnknownVariableError
+from ..fmi import Instance
 from .exceptions import LinearizationError
 
 __all__ = ["Linearizer", "linearize", "trim", "fmu_linearize", "max_relative_difference"]
@@ -332,7 +329,6 @@ def fmu_linearize(fmu_path, x=None, u=None, p=None, outputs=None, inputs=None, s
     """
 
     md = read_model_description(str(fmu_path))
-    version = int(md.fmiVersion[0])
     vr = {v.name: v.valueReference for v in md.modelVariables}
     der_vars = [v for v in md.modelVariables if v.derivative is not None]
     states = [v.derivative.name for v in der_vars]
@@ -344,57 +340,28 @@ def fmu_linearize(fmu_path, x=None, u=None, p=None, outputs=None, inputs=None, s
     for n in list(inputs) + list(outputs) + list(x or {}) + list(u or {}) + list(p or {}):
         if n not in vr:
             raise UnknownVariableError.of(n, vr, where=f"{md.modelName} (FMU)")
-    tmp = tempfile.mkdtemp(prefix="fingersim_lin_")
-    unzip = extract(str(fmu_path), tmp)
-    kw = dict(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.modelExchange.modelIdentifier,
-              instanceName="linearize")
-    if version == 2:
-        fmu = FMU2Model(**kw)
-        fmu.instantiate()
-        set_real, get_real = fmu.setReal, fmu.getReal
-    else:
-        fmu = FMU3Model(**kw)
-        fmu.instantiate()
-        set_real, get_real = fmu.setFloat64, fmu.getFloat64
-
-    def put(values):
-        if values:
-            set_real([vr[k] for k in values], [float(v) for v in values.values()])
-
+    inst = Instance(fmu_path, "ME", "linearize", model_description=md)
     try:
-        put(p)
-        put(u)
-        if version == 2:
-            fmu.setupExperiment(startTime=start_time)
-            fmu.enterInitializationMode()
-            fmu.exitInitializationMode()
-            fmu.newDiscreteStates()
-        else:
-            fmu.enterInitializationMode(startTime=start_time)
-            fmu.exitInitializationMode()
-            fmu.updateDiscreteStates()
-        fmu.enterContinuousTimeMode()
+        inst.set_values(p or {})
+        inst.set_values(u or {})
+        inst.initialize(start_time)
         if states:
-            xv = np.array(get_real([vr[s] for s in states]), dtype=float)
+            xv = np.array(inst.get(*states), dtype=float)
             for k, v in (x or {}).items():
                 if k not in states:
                     raise UnknownVariableError.of(k, states, where=f"{md.modelName} (FMU)", kind="state")
                 xv[states.index(k)] = float(v)
-            xv = np.ascontiguousarray(xv)
-            fmu.setContinuousStates(xv.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), len(xv))
-        put(u)
-        knowns = [vr[n] for n in states + inputs]
-        unknowns = [vr[n] for n in derivs + outputs]
+            inst.set_continuous_states(xv)
+        inst.set_values(u or {})
+        knowns = states + inputs
+        unknowns = derivs + outputs
         J = np.zeros((len(unknowns), len(knowns)))
         for j in range(len(knowns)):
             seed = [0.0] * len(knowns)
             seed[j] = 1.0
-            J[:, j] = fmu.getDirectionalDerivative(unknowns, knowns, seed)
+            J[:, j] = inst.directional(unknowns, knowns, seed)
     finally:
-        try:
-            fmu.terminate()
-        finally:
-            fmu.freeInstance()
+        inst.free()
     nx = len(states)
     sys = control.StateSpace(J[:nx, :nx], J[:nx, nx:], J[nx:, :nx], J[nx:, nx:], 0,
                              inputs=inputs, outputs=outputs, states=states, name=md.modelName)

@@ -6,6 +6,7 @@ import math
 
 from .. import errors
 from ..errors import ComputationError, FingersimError, UnknownNameError, UserError
+from ..fmi import FMUError  # raised by the master too (FMU calls are fingersim.fmi's)
 
 __all__ = ["CosimError", "UnknownComponentError", "UnknownVariableError", "InvalidConnectionError",
            "AlgebraicLoopError", "ExperimentError", "BlockError", "NonFiniteError", "FMUError",
@@ -42,10 +43,6 @@ class BlockError(CosimError, ComputationError):
 
 class NonFiniteError(CosimError, ComputationError):
     """A signal became NaN or infinite during a run."""
-
-
-class FMUError(CosimError, ComputationError):
-    """An FMU call returned Error, Discard or Fatal; the message carries the FMU's log."""
 
 
 class SSPExportError(CosimError, UserError):

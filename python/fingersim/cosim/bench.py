@@ -18,7 +18,8 @@ import time
 
 import numpy as np
 
-from .master import System, _Instance
+from ..fmi import Instance
+from .master import System
 
 __all__ = ["speed_loop", "bare_loop", "master_overhead", "LOOP_CONNECTIONS", "LOOP_START_VALUES"]
 
@@ -85,10 +86,11 @@ def bare_loop(fmu_dir, stop_time, step, version=2, system=None):
     if system is None:
         system = speed_loop(fmu_dir, version)
     comps = system._comps
-    insts = {name: _Instance(comps[name]) for name, _ in _LOOP_MODELS}
+    insts = {name: Instance(comps[name].path, "CS", name, unzipdir=comps[name].unzipdir,
+                            model_description=comps[name].md) for name, _ in _LOOP_MODELS}
     try:
-        for inst in insts.values():
-            inst.initialize(0.0, stop_time)
+        for name, inst in insts.items():
+            inst.initialize(0.0, stop_time, start_values=comps[name].start_values)
         pre = "fmi2" if version == 2 else "fmi3"
         real = "Real" if version == 2 else "Float64"
         dll = {n: i.fmu.dll for n, i in insts.items()}

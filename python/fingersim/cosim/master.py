@@ -49,13 +49,12 @@ import weakref
 from collections import deque
 
 import numpy as np
-from fmpy import extract, fmi2, fmi3, read_model_description
-from fmpy.fmi1 import FMICallException
+from fmpy import extract, read_model_description
 from tqdm import tqdm
 
-from ..fmilog import fmi2_callbacks
+from ..fmi import Instance
 from ..results import write_csv as _write_csv
-from .base import (AlgebraicLoopError, BlockError, CosimError, ExperimentError, FMUError, InvalidConnectionError,
+from .base import (AlgebraicLoopError, BlockError, CosimError, ExperimentError, InvalidConnectionError,
                    NonFiniteError, UnknownComponentError, UnknownVariableError, _finite, _listing, _split)
 from .ssp import write_ssp
 
@@ -259,211 +258,6 @@ class _Block:
         except (TypeError, ValueError):
             raise BlockError(f"block {self.name} returned a non-numeric output at t = {t:g}: "
                              f"{vals!r}") from None
-
-
-# ============================================================================ FMU instances
-class _Instance:
-    """A live FMU instance for one run, with captured log messages."""
-
-    def __init__(self, comp, log_size=100):
-        self.comp = comp
-        self.logs = deque(maxlen=log_size)
-        md = comp.md
-        kw = dict(guid=md.guid, unzipDirectory=comp.unzipdir,
-                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=comp.name)
-        self.fmu = None
-        self._fatal = False
-        cats = [c.name for c in md.logCategories
-                if any(w in c.name.lower() for w in ("error", "discard", "warning", "fatal"))]
-        pool = comp._pool
-        if comp.version == 2:
-            self._t = fmi2
-            fmu = pool.pop() if pool else fmi2.FMU2Slave(**kw)
-            cb = fmi2_callbacks(self._sink)
-            self._cb = cb
-            start = lambda: fmu.instantiate(callbacks=cb, loggingOn=True)  # noqa: E731
-            self._vrtype, self._valtype = fmi2.fmi2ValueReference, fmi2.fmi2Real
-        else:
-            self._t = fmi3
-            fmu = pool.pop() if pool else fmi3.FMU3Slave(**kw)
-            self._cb = self._log3
-            start = lambda: fmu.instantiate(loggingOn=True, logMessage=self._log3)  # noqa: E731
-            self._vrtype, self._valtype = fmi3.fmi3ValueReference, fmi3.fmi3Float64
-        try:
-            self._instantiate(start)
-        except FMUError:
-            pool.append(fmu)
-            raise
-        self.fmu = fmu
-        if cats:
-            try:
-                self.call("setDebugLogging", fmu.setDebugLogging, True, cats)
-            except FMUError:
-                self.free()
-                raise
-
-    # ---------------------------------------------------------------- logging
-    def _sink(self, status, category, message):
-        self.logs.append((status, category, message))
-
-    def _log3(self, env, status, category, message):
-        self.logs.append((status, category.decode(errors="replace"), message.decode(errors="replace")))
-
-    def call(self, what, fn, *args, t=None):
-        """``fn(*args)``; an FMI status Discard/Error/Fatal becomes an :class:`FMUError`."""
-        try:
-            return fn(*args)
-        except FMICallException as e:
-            self._fatal = self._fatal or e.status >= 4
-            labels = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
-            status = labels[e.status] if 0 <= e.status < len(labels) else str(e.status)
-            raise FMUError(f"{self.comp.name}: {e.function} returned {status}"
-                           f"{self._where(t)}{self._log_text()}") from None
-
-    @staticmethod
-    def _where(t):
-        return f" at t = {t:.9g}" if t is not None else ""
-
-    def _log_text(self):
-        msgs = [m for st, _, m in self.logs if st >= 1] or [m for _, _, m in self.logs]
-        return ("; FMU log: " + " | ".join(msgs[-5:])) if msgs else "; the FMU logged nothing"
-
-    def _instantiate(self, fn):
-        try:
-            fn()
-        except Exception as e:  # fmpy raises a bare Exception when instantiate returns NULL
-            raise FMUError(f"{self.comp.name}: cannot instantiate {self.comp.path}: {e}"
-                           f"{self._log_text()}") from None
-
-    # ---------------------------------------------------------------- raw calls
-    def raw(self, name):
-        """The FMU's own ``fmi2<name>``/``fmi3<name>`` C function (argument types set by fmpy).
-
-        The compiled plan calls these directly with preallocated arguments and
-        checks the returned status itself (:meth:`fail`), bypassing fmpy's
-        Python wrappers.
-        """
-        return self.raw_of(self.fmu, name)
-
-    def raw_of(self, fmu, name):
-        prefix = "fmi2" if self.comp.version == 2 else "fmi3"
-        return getattr(fmu.dll, prefix + name), prefix + name
-
-    def fail(self, function, status, t):
-        """Raise the :class:`FMUError` of a call that returned ``status`` (> Warning)."""
-        self._fatal = self._fatal or status >= 4
-        labels = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
-        label = labels[status] if 0 <= status < len(labels) else str(status)
-        raise FMUError(f"{self.comp.name}: {function} returned {label}{self._where(t)}{self._log_text()}")
-
-    def step_call(self):
-        """A call ``do(t, h)`` doing one communication step from ``t`` (status checked; an FMI 3
-        request to terminate the simulation is an :class:`FMUError`)."""
-        f, fname = self.raw("DoStep")
-        comp, fail = self.fmu.component, self.fail
-        if self.comp.version == 2:
-            def do(t, h):
-                st = f(comp, t, h, 1)
-                if st > 1:
-                    fail(fname, st, t)
-        else:
-            fmi3_ = self._t
-            flags = tuple(fmi3_.fmi3Boolean() for _ in range(3)) + (fmi3_.fmi3Float64(),)
-            refs = tuple(ctypes.byref(o) for o in flags)
-            term = flags[1]
-
-            def do(t, h):
-                st = f(comp, t, h, True, *refs)
-                if st > 1:
-                    fail(fname, st, t)
-                if term.value:
-                    raise FMUError(f"{self.comp.name}: doStep at t = {t:.9g} asked to terminate "
-                                   f"the simulation{self._log_text()}")
-            do.keep = flags
-        return do
-
-    def value_refs(self, vrs):
-        return (self._vrtype * len(vrs))(*vrs)
-
-    def values_call(self, what, vrs, view):
-        """A call ``do(t)`` that gets or sets (``what``: 'Get' or 'Set') the Real/Float64
-        variables ``vrs`` from/into ``view``, a float64 array whose memory the call uses
-        in place (keep it alive)."""
-        vr = self.value_refs(vrs)
-        n = len(vrs)
-        buf = (ctypes.c_double * n).from_address(view.ctypes.data) if n else None
-        f, fname = self.raw(what + ("Real" if self.comp.version == 2 else "Float64"))
-        comp, fail = self.fmu.component, self.fail
-        if self.comp.version == 2:
-            def do(t):
-                st = f(comp, vr, n, buf)
-                if st > 1:
-                    fail(fname, st, t)
-        else:
-            def do(t):
-                st = f(comp, vr, n, buf, n)
-                if st > 1:
-                    fail(fname, st, t)
-        do.keep = (vr, buf, view)
-        return do
-
-    def values_call_at(self, what, vrs):
-        """Like :meth:`values_call`, but ``do(t, address)`` takes the address of the values
-        (an ``int``: e.g. a row of a preallocated array), so that no copy is needed."""
-        vr = self.value_refs(vrs)
-        n = len(vrs)
-        f, fname = self.raw(what + ("Real" if self.comp.version == 2 else "Float64"))
-        extra = () if self.comp.version == 2 else (ctypes.c_size_t,)
-        proto = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t,
-                                 ctypes.c_void_p, *extra)
-        g = proto(ctypes.cast(f, ctypes.c_void_p).value)     # the same C function, values by address
-        comp, fail = self.fmu.component, self.fail
-        if self.comp.version == 2:
-            def do(t, at):
-                st = g(comp, vr, n, at)
-                if st > 1:
-                    fail(fname, st, t)
-        else:
-            def do(t, at):
-                st = g(comp, vr, n, at, n)
-                if st > 1:
-                    fail(fname, st, t)
-        do.keep = (vr, f, self.fmu)
-        return do
-
-    # ---------------------------------------------------------------- lifecycle
-    def initialize(self, start, stop):
-        comp, fmu = self.comp, self.fmu
-        starts = comp.start_values
-        if comp.version == 2:
-            self.call("setupExperiment", fmu.setupExperiment, None, start, stop, t=start)
-        if starts:
-            vrs = [comp.vars[k].valueReference for k in starts]
-            self.values_call("Set", vrs, np.array(list(starts.values()), dtype=np.float64))(start)
-        if comp.version == 2:
-            self.call("enterInitializationMode", fmu.enterInitializationMode, t=start)
-        else:
-            self.call("enterInitializationMode", fmu.enterInitializationMode, None, start, stop, t=start)
-        self.call("exitInitializationMode", fmu.exitInitializationMode, t=start)
-
-    def free(self):
-        if self.fmu is None:
-            return
-        try:
-            self.fmu.terminate()
-        except (FMICallException, OSError):
-            pass
-        fmu, self.fmu = self.fmu, None
-        try:
-            free, _ = self.raw_of(fmu, "FreeInstance")
-            free(fmu.component)
-        except OSError:
-            pass
-        fmu.component = None
-        if self._fatal:     # Fatal: the library's state is not to be trusted any more
-            fmu.freeLibrary()
-        else:
-            self.comp._pool.append(fmu)
 
 
 # ============================================================================ the system
@@ -772,9 +566,10 @@ class _Plan:
         comps = sysm._comps
         for name, c in comps.items():
             if c.kind == "FMU":
-                self.insts[name] = _Instance(c)
-        for inst in self.insts.values():
-            inst.initialize(start, stop)
+                self.insts[name] = Instance(c.path, "CS", c.name, unzipdir=c.unzipdir, model_description=c.md,
+                                           pool=c._pool)
+        for name, inst in self.insts.items():
+            inst.initialize(start, stop, start_values=comps[name].start_values)
 
         ports = sorted(self.level, key=lambda n: (self.level[n], n))
         extra_new = [r for r in self.extra if r not in self.level]

@@ -16,8 +16,9 @@ from collections import OrderedDict
 
 import numpy as np
 
+from ..fmi import Instance
 from .base import CosimError, ExperimentError, NonFiniteError, UnknownVariableError, _finite, _listing
-from .master import _FMU, _Instance
+from .master import _FMU
 
 __all__ = ["simulate_cs", "fmu_description"]
 
@@ -130,9 +131,10 @@ def simulate_cs(path, stop_time, step, start_values=None, inputs=None, outputs=N
         comp.variable(name)
     in_names, u = _input_matrix(comp, inputs, nsteps + 1)
     rec = np.empty((nsteps + 1, len(out_names)))
-    inst = _Instance(comp)
+    inst = Instance(comp.path, "CS", comp.name, unzipdir=comp.unzipdir, model_description=comp.md,
+                    pool=comp._pool)
     try:
-        inst.initialize(start, stop)
+        inst.initialize(start, stop, start_values=comp.start_values)
         set_u = inst.values_call_at("Set", [comp.vars[n].valueReference for n in in_names])
         get_y = inst.values_call_at("Get", [comp.vars[n].valueReference for n in out_names])
         do = inst.step_call()
