@@ -51,6 +51,7 @@ from fingersim.fmurun import fmu_path
 from fingersim.models.finger_dynamics import JOINTS, build_dynamics, build_inverse_dynamics
 from fingersim.models.sources import noload_motion_law
 from fingersim.results import write_csv as _write_csv
+from fingersim.results import write_rows as _write_rows
 from fingersim.runner import StudyResult
 
 #: the test: men, reading B (Table 9 speeds)
@@ -101,14 +102,6 @@ DECAY_REQUIREMENT = 0.05
 
 
 # --------------------------------------------------------------------------- helpers
-def _write_rows(path, rows):
-    keys = list(rows[0])
-    with open(path, "w") as fh:
-        fh.write(",".join(keys) + "\n")
-        for r in rows:
-            fh.write(",".join(f"{r[k]:.10g}" if isinstance(r[k], float) else str(r[k]) for k in keys) + "\n")
-
-
 def profile(t):
     """theta, omega, domega (3 x n) of the Table 9 test at times t (reading B, men)."""
     return noload.motion_law(t, CYCLES, READING)
@@ -566,11 +559,11 @@ def main(out_dir, fmu_dir="fmu", cycles=3, figures=True):
     an = design_analysis(design)
     place = presets.exoskeleton_design("place", "extended")
     place_max = float(np.max(np.abs(place.points[0].poles)))
-    _write_rows(out / "design_poles.csv",
-                [{"design": "lqr_extended", "real": float(z.real), "imag": float(z.imag), "abs": float(abs(z))}
-                 for z in an["poles"]]
-                + [{"design": "place_extended", "real": float(z.real), "imag": float(z.imag), "abs": float(abs(z))}
-                   for z in place.points[0].poles])
+    pole_rows = ([{"design": "lqr_extended", "real": float(z.real), "imag": float(z.imag), "abs": float(abs(z))}
+                  for z in an["poles"]]
+                 + [{"design": "place_extended", "real": float(z.real), "imag": float(z.imag), "abs": float(abs(z))}
+                    for z in place.points[0].poles])
+    _write_rows(out / "design_poles.csv", pole_rows, list(pole_rows[0]))
 
     t_build = time.time()
     paths = build_fmus(design, out)
@@ -698,7 +691,7 @@ def main(out_dir, fmu_dir="fmu", cycles=3, figures=True):
                          "hasser_limit_N_mm": float(hasser[j]),
                          "ssp_max_abs_diff_omega_rad_s": ssp_rows[case]["max_abs_diff_omega_rad_s"][j],
                          "ssp_bound_rad_s": ssp_rows[case]["bound_omega_rad_s"][j]})
-    _write_rows(out / "summary.csv", rows)
+    _write_rows(out / "summary.csv", rows, list(rows[0]))
     if figures:
         _figures(out, design, runs, om_max, hasser)
         _ssp_figure(out, runs, ssp_rows)

@@ -97,16 +97,6 @@ def _quiet_run(*args, **kw):
 
 
 # ------------------------------------------------------------------- FMU inverse dynamics
-def _inverse_signal(t, cycles, reading):
-    th, om, dom = noload.motion_law(t, cycles, reading)
-    names = [f"{q}_{j}" for q in ("theta", "omega", "domega") for j in JOINTS]
-    sig = np.zeros(len(t), dtype=[("time", float)] + [(n, float) for n in names])
-    sig["time"] = t
-    for i, j in enumerate(JOINTS):
-        sig["theta_" + j], sig["omega_" + j], sig["domega_" + j] = th[i], om[i], dom[i]
-    return sig
-
-
 def _fmu_inverse(fmu_dir, ref, cycles, reading):
     """Run FingerInverseDynamics in every interface on the grid of ``ref``.
 
@@ -120,7 +110,7 @@ def _fmu_inverse(fmu_dir, ref, cycles, reading):
     n = len(ref["t"])
     dt = ref["period"] / n
     t = np.arange(n + 1) * dt
-    sig = _inverse_signal(t, cycles, reading)
+    sig = noload.motion_signal(t, cycles, reading)
     out = {}
     for label, version, iface in INTERFACES:
         path = fmu_path(fmu_dir, "FingerInverseDynamics", version)

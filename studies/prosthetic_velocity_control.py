@@ -207,16 +207,9 @@ def make_system(fmu_dir, controller_fmu, scheduled, scale, profile, version=2, h
     s.add_block("sign", lambda t, u: {"y": -u["u"]}, inputs=["u"], outputs=["y"])
     s.connect("ref.r", "ctrl.reference")
     if hold:
-        latch = {"v": 0.0}
-
-        def dac(t, u):
-            k = round(t / TS)
-            if abs(t - k * TS) <= 1e-9 * TS * max(1, k):
-                latch["v"] = u["c"]
-            return {"v": latch["v"]}
-        s.add_block("dac", dac, inputs=["c"], outputs=["v"])
-        s.connect("ctrl.command", "dac.c")
-        src = "dac.v"
+        s.add_hold("dac", TS)
+        s.connect("ctrl.command", "dac.u")
+        src = "dac.y"
     else:
         src = "ctrl.command"
     if disturbance is None:

@@ -490,3 +490,18 @@ def test_progress_bar_and_csv(tmp_path, capsys):
     back = np.loadtxt(p, delimiter=",", skiprows=1)
     np.testing.assert_array_equal(back[:, 3], res["finger.X3"])
     assert len(back) == 1201
+
+
+def test_zero_order_hold_keeps_the_sample_value():
+    """add_hold at a step of a quarter period: the output is the input at the last sample instant."""
+    ts, h = 4e-3, 1e-3
+    s = System()
+    s.add_block("ramp", lambda t: {"r": 1.0 + 10.0 * t}, outputs=["r"], feedthrough=False)
+    s.add_hold("zoh", ts, value=-1.0)
+    s.connect("ramp.r", "zoh.u")
+    res = s.run(0.02, h, record=["zoh.y"], progress=False)
+    t = res["time"]
+    last_sample = np.floor(t / ts + 1e-9) * ts
+    np.testing.assert_allclose(res["zoh.y"], 1.0 + 10.0 * last_sample, rtol=0, atol=1e-12)
+    with pytest.raises(cosim.ExperimentError):
+        System().add_hold("bad", 0.0)

@@ -59,7 +59,7 @@ from .data import read_table
 from .models.finger_dynamics import JOINTS, build_inverse_dynamics
 from .errors import UserError
 
-__all__ = ["RANGES_DEG", "READINGS", "angular_frequency", "period", "motion_law", "omega_max",
+__all__ = ["RANGES_DEG", "READINGS", "angular_frequency", "period", "motion_law", "motion_signal", "omega_max",
            "table9", "inverse_dynamics_along_law", "fraction_candidates", "power_candidates",
            "published", "compare_with_paper", "torque_peaks", "CYCLES_MEN", "CYCLES_WOMEN", "ReadingError",
            "sex_difference", "TABLE9_PRINTED", "HASSER_UNIT_ASSUMED", "HASSER_UNIT_NOTE"]
@@ -130,6 +130,24 @@ def motion_law(t, cycles, reading, ranges_deg=None):
     D = np.radians([(ranges_deg or RANGES_DEG)[j] for j in JOINTS])[:, None]
     c, s = np.cos(w * t)[None, :], np.sin(w * t)[None, :]
     return 0.5 * D * (c - 1.0), -0.5 * D * w * s, -0.5 * D * w ** 2 * c
+
+
+def motion_signal(t, cycles, reading, ranges_deg=None):
+    """The motion law as an input signal of FingerInverseDynamics (e.g. for ``fmpy.simulate_fmu``).
+
+    Returns
+    -------
+    numpy.ndarray
+        Structured array with ``time`` and ``theta_<j>``, ``omega_<j>``,
+        ``domega_<j>`` for the joints mcp, pip, dip (rad, rad/s, rad/s2).
+    """
+    th, om, dom = motion_law(t, cycles, reading, ranges_deg)
+    names = [f"{q}_{j}" for q in ("theta", "omega", "domega") for j in JOINTS]
+    sig = np.zeros(len(t), dtype=[("time", float)] + [(n, float) for n in names])
+    sig["time"] = t
+    for i, j in enumerate(JOINTS):
+        sig["theta_" + j], sig["omega_" + j], sig["domega_" + j] = th[i], om[i], dom[i]
+    return sig
 
 
 def omega_max(cycles, reading, ranges_deg=None):

@@ -161,11 +161,9 @@ def linkage_task(params, fmus, series=True):
 
 
 def _law_inputs(t, cycles, reading):
-    th, om, dom = noload.motion_law(t, cycles, reading)
-    u = {}
-    for i, j in enumerate(JOINTS):
-        u["theta_" + j], u["omega_" + j], u["domega_" + j] = th[i], om[i], dom[i]
-    return u
+    """The motion law's inputs of FingerInverseDynamics at ``t``, by name (no time column)."""
+    sig = noload.motion_signal(t, cycles, reading)
+    return {n: sig[n] for n in sig.dtype.names if n != "time"}
 
 
 def inverse_dynamics_fmu(path, params, cycles, reading, samples=SAMPLES, runner="fast"):

@@ -346,6 +346,45 @@ class System:
         self._comps[name] = _Block(name, fn, inputs, outputs, feedthrough, step, start_values)
         return self
 
+    def add_hold(self, name, period, start_time=0.0, value=0.0):
+        """Add a zero-order hold: a block with input ``u`` and output ``y``.
+
+        At the sample instants ``start_time + k period`` the output takes the
+        input's value and holds it until the next instant (``value`` before the
+        first one): the digital-to-analogue converter of a sampled controller
+        when the communication step is a fraction of its sample period (the
+        controller FMU's own output changes right after its sample instant,
+        one communication step later). With a step equal to the period it is
+        a pass-through.
+
+        Parameters
+        ----------
+        name : str
+            Instance name.
+        period : float
+            Sample period in s (> 0).
+        start_time : float
+            The first sample instant.
+        value : float
+            Output before the first sample instant.
+
+        Returns
+        -------
+        System
+        """
+        period = _finite(period, "period")
+        if period <= 0:
+            raise ExperimentError(f"the sample period of {name} must be > 0, got {period:g}")
+        t0 = _finite(start_time, "start_time")
+        held = {"y": float(value)}
+
+        def hold(t, u):
+            k = round((t - t0) / period)
+            if k >= 0 and abs(t - t0 - k * period) <= 1e-9 * period * max(1, k):
+                held["y"] = u["u"]
+            return {"y": held["y"]}
+        return self.add_block(name, hold, inputs=["u"], outputs=["y"])
+
     def _comp(self, inst, full):
         c = self._comps.get(inst)
         if c is None:
