@@ -16,6 +16,7 @@ all of them.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from . import hand
@@ -154,7 +155,7 @@ def modelica_files(models: dict | None = None) -> dict:
     return package_files(models, examples(models), LAYOUT)
 
 
-def write_modelica(out_dir, models: dict | None = None) -> list[Path]:
+def write_modelica(out_dir: str | os.PathLike, models: dict | None = None) -> list[Path]:
     """Write the Modelica package ``FingerSim`` under ``out_dir`` (replacing it).
 
     Parameters

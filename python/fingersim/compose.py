@@ -10,6 +10,7 @@ examples of the catalog).
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -43,8 +44,9 @@ def check_connections(name, components, connections):
             outs.add(f"{inst}.{v.name}")
 
 
-def compose(name, components, connections, description="", start_time=0.0, stop_time=1.0,
-            interval=1e-3, documentation=""):
+def compose(name: str, components: Sequence[tuple[str, Model]], connections: Mapping[str, str],
+            description: str = "", start_time: float = 0.0, stop_time: float = 1.0, interval: float = 1e-3,
+            documentation: str = "") -> Model:
     """One model of connected models.
 
     Parameters

@@ -198,8 +198,8 @@ class Model:
     >>> m.validate()
     """
 
-    def __init__(self, name, description, start_time=0.0, stop_time=1.0,
-                 step_size=1e-3, documentation="", version="0.1.0"):
+    def __init__(self, name: str, description: str, start_time: float = 0.0, stop_time: float = 1.0,
+                 step_size: float = 1e-3, documentation: str = "", version: str = "0.1.0") -> None:
         if not isinstance(name, str) or not _IDENT.match(name) or len(name) > MAX_NAME_LENGTH:
             raise ModelDefinitionError(f"model name {name!r} is not an identifier of at most "
                                        f"{MAX_NAME_LENGTH} characters")
@@ -264,19 +264,21 @@ class Model:
         self._by_name[var.name] = var
         return var.sym
 
-    def add_parameter(self, name, start, unit, description, *, display_unit=None,
-                      min=None, max=None, tunable=False):
+    def add_parameter(self, name: str, start: float, unit: str, description: str, *, display_unit: str | None = None,
+                      min: float | None = None, max: float | None = None, tunable: bool = False) -> ca.SX:
         """Declare a parameter and return its symbol."""
         return self._add(Variable(name, "parameter", unit, description, float(start),
                                   display_unit, min, max, tunable=tunable))
 
-    def add_input(self, name, start, unit, description, *, display_unit=None, min=None, max=None):
+    def add_input(self, name: str, start: float, unit: str, description: str, *, display_unit: str | None = None,
+                  min: float | None = None, max: float | None = None) -> ca.SX:
         """Declare an input and return its symbol."""
         return self._add(Variable(name, "input", unit, description, float(start),
                                   display_unit, min, max))
 
-    def add_state(self, name, start, unit, description, *, display_unit=None,
-                  min=None, max=None, output=True, nominal=1.0):
+    def add_state(self, name: str, start: float, unit: str, description: str, *, display_unit: str | None = None,
+                  min: float | None = None, max: float | None = None, output: bool = True,
+                  nominal: float = 1.0) -> ca.SX:
         """Declare a continuous state with a numeric ``start``.
 
         The start value is the state's one source of its initial value: an FMU
@@ -293,39 +295,41 @@ class Model:
         self._x0[name] = x0
         return sym
 
-    def add_discrete_state(self, name, start, unit, description, *, display_unit=None,
-                           output=False):
+    def add_discrete_state(self, name: str, start: float, unit: str, description: str, *,
+                           display_unit: str | None = None, output: bool = False) -> ca.SX:
         """Declare a discrete state (held between samples) with a numeric start; return it."""
         return self._add(Variable(name, "discrete", unit, description, float(start), display_unit,
                                   output=output))
 
-    def set_update(self, name, expr):
+    def set_update(self, name: str, expr: ca.SX) -> None:
         """Define the sample update ``name(k+1) = expr`` (evaluated at ``t = t0 + k * sample_period``)."""
         var = self._get(name, "discrete")
         if name in self._update:
             raise ModelDefinitionError(f"{self.name}: the update of {name} is defined twice")
         self._update[var.name] = ca.SX(expr)
 
-    def set_derivative(self, name, expr):
+    def set_derivative(self, name: str, expr: ca.SX) -> None:
         """Define ``der(name) = expr``."""
         var = self._get(name, "state")
         if name in self._der:
             raise ModelDefinitionError(f"{self.name}: der({name}) is defined twice")
         self._der[var.name] = ca.SX(expr)
 
-    def add_implicit(self, name, guess, unit, description, *, display_unit=None, nominal=1.0):
+    def add_implicit(self, name: str, guess: float, unit: str, description: str, *, display_unit: str | None = None,
+                     nominal: float = 1.0) -> ca.SX:
         """Declare an implicit unknown z (solved by Newton from ``guess``) and return it."""
         return self._add(Variable(name, "implicit", unit, description, float(guess),
                                   display_unit, nominal=float(nominal)))
 
-    def add_residual(self, expr, description, *, unit=None):
+    def add_residual(self, expr: ca.SX, description: str, *, unit: str | None = None) -> None:
         """Add one residual equation ``0 = expr`` of the implicit unknowns (``unit``: of ``expr``)."""
         if unit is not None:
             check_unit(unit)
         self.residuals.append((ca.SX(expr), check_text(self.name, "residual description", description)))
         self.residual_units.append(unit)
 
-    def add_linear(self, names, A, b, description, *, unit, display_unit=None):
+    def add_linear(self, names: list[str], A, b, description: str, *, unit: str | list[str],
+                   display_unit: str | None = None) -> ca.SX:
         """Declare linear unknowns ``v`` (one per name) defined by ``A v = b``.
 
         Returns the vector of their symbols. ``unit`` is a unit or a list of
@@ -344,17 +348,18 @@ class Model:
         self.linear_systems.append(LinearSystem(list(names), A, b, description))
         return ca.vertcat(*syms)
 
-    def add_output(self, name, expr, unit, description, *, display_unit=None, min=None, max=None):
+    def add_output(self, name: str, expr: ca.SX, unit: str, description: str, *, display_unit: str | None = None,
+                   min: float | None = None, max: float | None = None) -> ca.SX:
         """Declare an output ``name = expr``."""
         sym = self._add(Variable(name, "output", unit, description, None, display_unit, min, max))
         self._outputs[name] = ca.SX(expr)
         return sym
 
-    def add_assertion(self, condition, message):
+    def add_assertion(self, condition: ca.SX, message: str) -> None:
         """Require ``condition`` (a CasADi boolean expression) to hold; else fail with message."""
         self.assertions.append(Assertion(ca.SX(condition), check_text(self.name, "assertion message", message)))
 
-    def add_branch(self, indicator, description):
+    def add_branch(self, indicator: ca.SX, description: str) -> None:
         """Declare a branch indicator of the implicit equations.
 
         ``indicator`` is a scalar expression of t, states, inputs, parameters,
@@ -378,7 +383,7 @@ class Model:
             raise ModelDefinitionError(f"{self.name}: {name!r} is a {var.kind}, not a {kind}")
         return var
 
-    def variable(self, name):
+    def variable(self, name: str) -> Variable:
         """Return the :class:`Variable` called ``name``."""
         return self._get(name)
 
@@ -471,7 +476,7 @@ class Model:
     def assertion_expr(self):
         return ca.vertcat(*[a.condition for a in self.assertions]) if self.assertions else ca.SX(0, 1)
 
-    def functions(self, blocks=False):
+    def functions(self, blocks: bool = False) -> dict[str, ca.Function]:
         """CasADi Functions of the model with ``(t, x, u, p, z, xd)`` arguments.
 
         Returns a dict with ``'ode'``, ``'out'``, ``'resid'``, ``'start'``,
@@ -494,7 +499,7 @@ class Model:
             "branch": ca.Function("branch", args, [self.branch_expr()], names, ["b"]),
         }
 
-    def defaults(self):
+    def defaults(self) -> dict[str, list[float]]:
         """Dict of default numeric vectors: ``p`` (parameter starts), ``u`` (input starts), ``z`` (guess)."""
         return {
             "p": [v.start for v in self.parameters],
@@ -504,7 +509,7 @@ class Model:
         }
 
     # ------------------------------------------------------------ validation
-    def validate(self):
+    def validate(self) -> None:
         """Check the definition; raise :class:`ModelDefinitionError` on the first problem."""
         for v in self.states:
             if v.name not in self._der:

@@ -82,7 +82,7 @@ def write_json(path, data) -> None:
     Path(path).write_text(json.dumps(data, indent=2, default=_json_default))
 
 
-def run_study(name: str, out_dir, fmu_dir="fmu", **options) -> StudyResult:
+def run_study(name: str, out_dir: str | os.PathLike, fmu_dir: str | os.PathLike = "fmu", **options) -> StudyResult:
     """Run the study ``name`` into the folder ``out_dir`` (replaced only if the study succeeds).
 
     Parameters

@@ -13,6 +13,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import ComputationError, UnknownParameterError
+from .model import Model
 
 __all__ = ["Simulator", "simulate", "SimulationError"]
 
@@ -191,7 +192,7 @@ class Simulator:
         return out
 
 
-def simulate(model, times, inputs=None, parameters=None, **kw) -> np.ndarray:
+def simulate(model: Model, times, inputs=None, parameters: dict | None = None, **kw) -> np.ndarray:
     """Simulate a model definition directly with CasADi (the reference of every export).
 
     Shorthand for ``Simulator(model, parameters, **kw).run(times, inputs)``.

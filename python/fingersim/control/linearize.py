@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Mapping, Sequence
 
 import casadi as ca
 import control
@@ -12,6 +14,7 @@ from fmpy import read_model_description
 from ..export.fmu.variables import model_token
 from ..errors import UnknownParameterError, UnknownVariableError
 from ..fmi import Instance
+from ..model import Model
 from .exceptions import LinearizationError
 
 __all__ = ["Linearizer", "linearize", "trim", "fmu_linearize", "max_relative_difference"]
@@ -219,8 +222,10 @@ def _token(model):
     return model_token(model)
 
 
-def linearize(model, x=None, u=None, p=None, outputs=None, inputs=None, frozen=(), xd=None,
-              z_guess=None, t=0.0):
+def linearize(model: Model, x: Mapping[str, float] | None = None, u: Mapping[str, float] | None = None,
+              p: Mapping[str, float] | None = None, outputs: Sequence[str] | None = None,
+              inputs: Sequence[str] | None = None, frozen: Sequence[str] = (),
+              xd: Mapping[str, float] | None = None, z_guess=None, t: float = 0.0) -> control.StateSpace:
     """Linearise a model at an operating point by CasADi AD.
 
     Parameters
@@ -306,7 +311,10 @@ def trim(model, inputs, states=None, x=None, u=None, p=None, tol=1e-12, max_iter
     return dict(zip(lin.u_names, map(float, uv)))
 
 
-def fmu_linearize(fmu_path, x=None, u=None, p=None, outputs=None, inputs=None, start_time=0.0):
+def fmu_linearize(fmu_path: str | os.PathLike, x: Mapping[str, float] | None = None,
+                  u: Mapping[str, float] | None = None, p: Mapping[str, float] | None = None,
+                  outputs: Sequence[str] | None = None, inputs: Sequence[str] | None = None,
+                  start_time: float = 0.0) -> control.StateSpace:
     """The same StateSpace as :func:`linearize`, from an FMU's directional derivatives.
 
     The FMU (FMI 2 or 3) is instantiated for Model Exchange with fmpy's

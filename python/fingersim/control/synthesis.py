@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 
 import control
 import numpy as np
@@ -124,7 +125,8 @@ def _default_observer(observer, Bd, Cd):
     return {"Su": np.ones(Bd.shape[1]), "Sy": 1e-4 * np.ones(Cd.shape[0])}
 
 
-def design_lqr(plant_ss, Ts, Q, R, observer=None, command_limit=None, aw_gain=1.0, description=""):
+def design_lqr(plant_ss: control.StateSpace, Ts: float, Q, R, observer: dict | None = None,
+               command_limit: float | None = None, aw_gain: float = 1.0, description: str = "") -> VelocityDesign:
     """Discrete LQR velocity controller with integral action.
 
     Parameters
@@ -168,7 +170,8 @@ def design_lqr(plant_ss, Ts, Q, R, observer=None, command_limit=None, aw_gain=1.
     return _new_design(plant_ss, Ts, "lqr", _jsonable(settings), [pt], command_limit, description=description)
 
 
-def design_place(plant_ss, Ts, poles, observer=None, command_limit=None, aw_gain=1.0, description=""):
+def design_place(plant_ss: control.StateSpace, Ts: float, poles, observer: dict | None = None,
+                 command_limit: float | None = None, aw_gain: float = 1.0, description: str = "") -> VelocityDesign:
     """Pole-placement velocity controller with integral action.
 
     Parameters
@@ -208,9 +211,12 @@ def design_place(plant_ss, Ts, poles, observer=None, command_limit=None, aw_gain
     return _new_design(plant_ss, Ts, "place", _jsonable(settings), [pt], command_limit, description=description)
 
 
-def gain_schedule(plant, values, Ts, method="lqr", schedule=None, inputs=None, outputs=None,
-                  x=None, u=None, p=None, frozen=(), midpoint_check=True, command_limit=None, aw_gain=1.0,
-                  description="", **design):
+def gain_schedule(plant: Model, values: Sequence[float], Ts: float, method: str = "lqr",
+                  schedule: str | None = None, inputs: Sequence[str] | None = None,
+                  outputs: Sequence[str] | None = None, x: dict | None = None, u: dict | None = None,
+                  p: dict | None = None, frozen: Sequence[str] = (), midpoint_check: bool = True,
+                  command_limit: float | None = None, aw_gain: float = 1.0, description: str = "",
+                  **design) -> VelocityDesign:
     """Gain-scheduled design: one design per value of a scheduling variable.
 
     Parameters

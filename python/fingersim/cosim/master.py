@@ -47,6 +47,7 @@ import shutil
 import tempfile
 import weakref
 from collections import deque
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from fmpy import extract, read_model_description
@@ -269,7 +270,7 @@ class System:
     See the module docstring.
     """
 
-    def __init__(self):
+    def __init__(self) -> None:
         self._comps = {}
         self._conns = []          # (src "I.v", dst "I.v", delay)
         self._dst = {}            # dst -> src
@@ -283,7 +284,8 @@ class System:
         if name in self._comps:
             raise CosimError(f"there is already an instance named {name!r}")
 
-    def add_fmu(self, name, path, start_values=None, fmi_type="CoSimulation"):
+    def add_fmu(self, name: str, path: str | os.PathLike, start_values: dict | None = None,
+                fmi_type: str = "CoSimulation") -> System:
         """Add a Co-Simulation FMU (FMI 2.0 or 3.0, detected from its modelDescription).
 
         Parameters
@@ -310,8 +312,8 @@ class System:
         self._comps[name] = _FMU(name, path, start_values)
         return self
 
-    def add_block(self, name, fn, inputs=(), outputs=(), feedthrough=True, step=None,
-                  start_values=None):
+    def add_block(self, name: str, fn: Callable, inputs: Sequence[str] = (), outputs: Sequence[str] = (),
+                  feedthrough: bool = True, step: Callable | None = None, start_values: dict | None = None) -> System:
         """Add a Python block, evaluated once per communication point.
 
         Parameters
@@ -346,7 +348,7 @@ class System:
         self._comps[name] = _Block(name, fn, inputs, outputs, feedthrough, step, start_values)
         return self
 
-    def add_hold(self, name, period, start_time=0.0, value=0.0):
+    def add_hold(self, name: str, period: float, start_time: float = 0.0, value: float = 0.0) -> System:
         """Add a zero-order hold: a block with input ``u`` and output ``y``.
 
         At the sample instants ``start_time + k period`` the output takes the
@@ -392,7 +394,7 @@ class System:
                                         f"{_listing(self._comps)}")
         return c
 
-    def connect(self, src, dst, delay=False):
+    def connect(self, src: str, dst: str, delay: bool = False) -> System:
         """Connect an output to an input: ``connect('finger.V3', 'ctrl.measurement')``.
 
         Parameters
@@ -422,7 +424,7 @@ class System:
         return self
 
     @property
-    def connections(self):
+    def connections(self) -> list[tuple[str, str, bool]]:
         """The connections as ``(src, dst, delay)`` tuples, in the order they were made."""
         return list(self._conns)
 
@@ -494,7 +496,7 @@ class System:
         cyc = path[index[n]:] + [n]
         return cyc
 
-    def evaluation_order(self):
+    def evaluation_order(self) -> list[list[str]]:
         """The propagation order at each communication point, as a list of levels.
 
         Returns
@@ -519,7 +521,8 @@ class System:
                 names.append(r)
         return names
 
-    def run(self, stop_time, step, start_time=0.0, record=None, progress=True):
+    def run(self, stop_time: float, step: float, start_time: float = 0.0, record: Sequence[str] | None = None,
+            progress: bool = True) -> np.ndarray:
         """Run the co-simulation with a fixed communication step.
 
         Parameters
@@ -576,7 +579,8 @@ class System:
             plan.close()
 
     # ------------------------------------------------------------ SSP export
-    def to_ssp(self, path, stop_time=None, step=None, start_time=0.0, record=None, name="System"):
+    def to_ssp(self, path: str | os.PathLike, stop_time: float | None = None, step: float | None = None,
+               start_time: float = 0.0, record: Sequence[str] | None = None, name: str = "System"):
         """Write the system as an SSP 1.0 archive: see :func:`fingersim.cosim.ssp.write_ssp`."""
         return write_ssp(self, path, stop_time, step, start_time, record, name)
 

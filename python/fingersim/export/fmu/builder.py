@@ -159,7 +159,7 @@ def _platforms(names):
     return [PLATFORMS[n] for n in names]
 
 
-def build_fmu(model: Model, fmi_version: int, fmu_path, platforms=("linux64",)) -> Path:
+def build_fmu(model: Model, fmi_version: int, fmu_path: str | os.PathLike, platforms: tuple[str, ...] = ("linux64",)) -> Path:
     """Build an FMU (Model Exchange and Co-Simulation, binaries plus C sources).
 
     Parameters
