@@ -1,7 +1,6 @@
 """UnderactuatedFinger FMUs: paper tables, agreement with the CasADi model and an
 independent reference, bad input, Newton failure inside a step."""
 
-import math
 
 import numpy as np
 import pytest
@@ -12,7 +11,7 @@ from fingersim.simulate import simulate
 
 from fmi_driver import DISCARD, Driver, ERROR, OK, status_of
 from linkage_reference import branches_for, kinematics
-from test_linkage_casadi import GEOMETRY_2, omega_dot_fn, omega_fn
+from linkage_cases import GEOMETRY_2, omega_dot_fn, omega_fn
 
 POINTS = ("X1", "Y1", "X2", "Y2", "X3", "Y3")
 NAME = "UnderactuatedFinger"

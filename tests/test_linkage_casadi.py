@@ -9,12 +9,10 @@ from fingersim.models import linkage
 from fingersim.simulate import Simulator, SimulationError, simulate
 
 from linkage_reference import branches_for, kinematics
+from linkage_cases import GEOMETRY_2, omega_dot_fn, omega_fn
 
 POINTS = ("X1", "Y1", "X2", "Y2", "X3", "Y3")
 GRID = np.round(np.arange(0.0, 2.4 + 5e-4, 1e-3), 12)
-#: a second geometry (mm), unlike the paper's: it assembles over the whole sweep
-GEOMETRY_2 = {"XA": 1.0, "YA": -2.0, "XD": -3.0, "YD": 6.0, "L1": 50.0, "L2": 55.0,
-              "L12": 20.0, "L13": 33.0, "L23": 16.5}
 
 
 @pytest.fixture(scope="module")
@@ -85,14 +83,6 @@ def _compare(res, ref, rel=1e-6):
         worst = max(worst, err / scale)
         assert err <= rel * scale, f"{n}: max error {err:.3g} vs scale {scale:.3g}"
     return worst
-
-
-def omega_fn(t):
-    return linkage.OMEGA_PAPER * (1 + 0.5 * math.sin(2 * math.pi * t / 2.4))
-
-
-def omega_dot_fn(t):
-    return linkage.OMEGA_PAPER * 0.5 * (2 * math.pi / 2.4) * math.cos(2 * math.pi * t / 2.4)
 
 
 def test_second_geometry_time_varying_omega_matches_independent_reference():

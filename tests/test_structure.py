@@ -239,3 +239,19 @@ def test_every_module_imports_alone():
     for m in pkgutil.walk_packages(fingersim.__path__, "fingersim."):
         if not m.name.endswith("__main__"):
             importlib.import_module(m.name)
+
+
+def test_no_test_module_imports_another():
+    """Each test module runs alone (``pytest tests/test_x.py``): shared test code lives in
+    helper modules (no ``test_`` prefix) or in conftest.py, never in another test module."""
+    tests = Path(__file__).resolve().parent
+    offenders = []
+    for f in sorted(tests.glob("test_*.py")):
+        for node in ast.walk(ast.parse(f.read_text())):
+            mods = []
+            if isinstance(node, ast.Import):
+                mods = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                mods = [node.module]
+            offenders += [(f.name, m) for m in mods if m.split(".")[-1].startswith("test_") or m.startswith("tests.")]
+    assert not offenders
