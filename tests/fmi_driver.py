@@ -16,7 +16,8 @@ class Driver(Instance):
     """One FMU instance for a test. ``kind`` is 'CS' or 'ME'."""
 
     def __init__(self, path, kind, logging=True, instance="test"):
-        super().__init__(path, kind, name=instance, logging=logging)
+        # every message is kept (tests count them)
+        super().__init__(path, kind, name=instance, logging=logging, log_size=None)
 
     def init(self, start=0.0, stop=None, tolerance=None):
         """Initialise (an ME instance ends in Continuous-Time Mode)."""

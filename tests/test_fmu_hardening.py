@@ -219,7 +219,7 @@ def test_logger_with_logging_off(fmu_dir, version):
         d.step(0.0, 1e-3)
         assert status_of(lambda: d.set(voltage=math.nan)) == ERROR
         if version == 3:
-            assert d.logs == []
+            assert not d.logs
             d.reset()
             d.fmu.setDebugLogging(True, [])
             assert status_of(lambda: d.set(voltage=math.nan)) == ERROR

@@ -114,8 +114,8 @@ class Instance:
     logging : bool
         ``loggingOn`` of instantiate; with True, the problem categories
         (error, discard, warning, fatal) are switched on.
-    log_size : int
-        How many of the last log messages are kept.
+    log_size : int or None
+        How many of the last log messages are kept (None: all).
     unzipdir : str or path-like, optional
         An already extracted FMU (``path`` then only names it in messages).
     model_description : fmpy.model_description.ModelDescription, optional
@@ -133,7 +133,7 @@ class Instance:
     """
 
     def __init__(self, path, kind: str = "CS", name: str = "instance", logging: bool = True,
-                 log_size: int = 100, unzipdir=None, model_description=None,
+                 log_size: int | None = 100, unzipdir=None, model_description=None,
                  pool: list | None = None):
         if kind not in ("CS", "ME"):
             raise ValueError(f"kind must be 'CS' or 'ME', not {kind!r}")
