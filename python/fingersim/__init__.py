@@ -30,6 +30,7 @@ two seconds to import).
 :class:`System`                the co-simulation master (FMUs and Python blocks)
 :func:`simulate_cs`            one Co-Simulation FMU run fast (inputs on the grid)
 :func:`run_sweep`              independent FMU tasks on dask.distributed, resumable
+:class:`Instance`              one FMU instance (FMI 2/3, CS/ME) by variable name
 :func:`run_study`              run one of the studies into a results folder
 :class:`FingersimError`        the root of every fingersim exception
 =============================  =================================================
@@ -69,11 +70,14 @@ _API = {
     "System": "fingersim.cosim.master",
     "simulate_cs": "fingersim.cosim.single",
     "run_sweep": "fingersim.sweep",
+    "Instance": "fingersim.fmi",
+    "FMUError": "fingersim.fmi",
     "run_study": "fingersim.runner",
     "FingersimError": "fingersim.errors",
     "UserError": "fingersim.errors",
     "DefinitionError": "fingersim.errors",
     "ComputationError": "fingersim.errors",
+    "UnknownNameError": "fingersim.errors",
 }
 
 __all__ = ["__version__", *_API]
@@ -88,8 +92,9 @@ if TYPE_CHECKING:   # for type checkers and IDEs; at run time the names load on 
     from .control.synthesis import design_lqr, design_place, gain_schedule
     from .cosim.master import System
     from .cosim.single import simulate_cs
-    from .errors import ComputationError, DefinitionError, FingersimError, UserError
+    from .errors import ComputationError, DefinitionError, FingersimError, UnknownNameError, UserError
     from .export.fmu.builder import build_fmu, build_fmus
+    from .fmi import FMUError, Instance
     from .model import Model
     from .runner import run_study
     from .simulate import simulate
