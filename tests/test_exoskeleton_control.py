@@ -16,7 +16,7 @@ import fmpy
 import numpy as np
 import pytest
 
-import test_interop as interop
+import importers as interop
 from fingersim import control as fc
 from fingersim import designs as presets
 from fingersim import noload
@@ -256,7 +256,7 @@ def _other_importers(mod, out, case, tmp_path):
         + [f"{mod.CTRL}.command_tau_{j}" for j in JOINTS]
     rc, err, lc = interop.libcosim({"step": h, "stop": stop, "ssp": str(arc), "record": rec}, tmp_path)
     assert rc == 0, err
-    cont = interop._container(arc, tmp_path / "container", h, ssp_mod.bound_start_values(arc))
+    cont = interop.container(arc, tmp_path / "container", h, ssp_mod.bound_start_values(arc))
     fc_ = fmpy.simulate_fmu(str(cont), stop_time=stop, step_size=h, output_interval=h, output=rec)
     n = len(lc["time"]) - 1
     assert len(fc_) >= n + 1

@@ -12,7 +12,6 @@ table (fingersim.export.fmu.docs.COMPATIBILITY); each test asserts the
 issue's bound and prints what it measured.
 """
 
-import json
 import subprocess
 import sys
 from pathlib import Path
@@ -25,32 +24,14 @@ from fmpy import read_model_description
 from fingersim import cosim
 from fingersim.catalog import MODELS
 
+from importers import container, deviation, libcosim
+
 HERE = Path(__file__).resolve().parent
 BUILT = {name: build() for name, build in MODELS.items()}
 
 
 def _path(fmu_dir, model, version):
     return Path(fmu_dir) / f"fmi{version}" / f"{model}.fmu"
-
-
-def libcosim(spec, tmp_path, timeout=300):
-    """Run ``spec`` (see tests/libcosim_run.py) in a subprocess; (returncode, stderr, results)."""
-    sp = tmp_path / "spec.json"
-    out = tmp_path / "out.npz"
-    sp.write_text(json.dumps(spec))
-    proc = subprocess.run([sys.executable, str(HERE / "libcosim_run.py"), str(sp), str(out)],
-                          capture_output=True, text=True, timeout=timeout)
-    res = dict(np.load(out)) if proc.returncode == 0 and out.is_file() else None
-    return proc.returncode, proc.stderr, res
-
-
-def deviation(a, b):
-    """max |a - b| relative to the range of b (floor: 1e-12 of its magnitude, else 1e-300)."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    rng = np.ptp(b)
-    if rng == 0:
-        rng = max(1e-12 * np.max(np.abs(b)), 1e-300)
-    return float(np.max(np.abs(a - b)) / rng)
 
 
 @pytest.mark.parametrize("model", list(MODELS))
@@ -228,23 +209,6 @@ def test_fmpy_runs_the_same_archive_with_the_bindings(fmu_dir, tmp_path):
     assert res["finger.alpha"][-1] - res["finger.alpha"][0] > 0.1
 
 
-def _container(ssp, out_dir, h, bindings):
-    """An fmucontainer FMU of an SSP archive. fmu-manipulation-toolbox 2.0 reads
-    the components and links of an SSP but none of its ParameterBindings (an
-    importer limitation, in the compatibility table); ``bindings`` are given to
-    the container as its start values, read from the archive by the project."""
-    from fmu_manipulation_toolbox.assembly import Assembly
-    out_dir.mkdir(parents=True, exist_ok=True)
-    local = out_dir / Path(ssp).name
-    local.write_bytes(Path(ssp).read_bytes())
-    a = Assembly(local.name, fmu_directory=out_dir, default_step_size=h)
-    for inst, values in bindings.items():
-        for var, val in values.items():
-            a.root.add_start_value(f"{local.stem}.dir/{inst}.fmu", var, repr(val))
-    a.make_fmu()
-    return out_dir / (local.stem + ".fmu")
-
-
 def test_fmucontainer_of_the_loop_archive_against_the_master(fmu_dir, tmp_path):
     """The container of the loop archive (its links exposed as locals) with the
     archive's bindings: the tip speed V3 ends at the master's value (1e-3
@@ -254,8 +218,8 @@ def test_fmucontainer_of_the_loop_archive_against_the_master(fmu_dir, tmp_path):
     h, stop = 1e-3, 1.0
     master = _loop(fmu_dir).run(stop, h, progress=False)
     ssp = _loop(fmu_dir).to_ssp(tmp_path / "loop.ssp", stop_time=stop, step=h)
-    with_b = _container(ssp, tmp_path / "with", h, cosim.ssp.bound_start_values(ssp))
-    without = _container(ssp, tmp_path / "without", h, {})
+    with_b = container(ssp, tmp_path / "with", h, cosim.ssp.bound_start_values(ssp))
+    without = container(ssp, tmp_path / "without", h, {})
     r = fmpy.simulate_fmu(str(with_b), stop_time=stop, step_size=h, output_interval=h,
                           output=["finger.V3", "motor.omega"])
     r0 = fmpy.simulate_fmu(str(without), stop_time=stop, step_size=h, output_interval=h, output=["finger.V3"])
