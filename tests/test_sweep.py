@@ -171,7 +171,9 @@ def test_a_failing_task_keeps_the_finished_ones(fmu_dir, tmp_path):
 
 
 # ----------------------------------------------------------------------------- kill and resume
-GRID = ["--param", "omega=-0.40:-0.36:12", "--stop", "2.4", "--step", "1e-4", "--output", "V3",
+#: twelve tasks of about 0.1 million steps each: long enough that a sweep can be cut short after
+#: its first rows (with faster FMUs, 24000 steps let the cluster finish before the interrupt)
+GRID = ["--param", "omega=-0.40:-0.36:12", "--stop", "2.4", "--step", "2.5e-5", "--output", "V3",
         "--output", "alpha"]
 
 
