@@ -58,10 +58,10 @@ fuzz: $(STAMP)
 	FINGERSIM_FUZZ_SEQUENCES=$${FINGERSIM_FUZZ_SEQUENCES:-3000} FINGERSIM_FUZZ_CALLS=$${FINGERSIM_FUZZ_CALLS:-120} \
 	    $(PY) -m pytest -q tests/test_fmu_fuzz.py -k fuzzed
 
-# regenerate the committed regression references under tests/reference/
+# regenerate the shipped regression references under python/fingersim/data/references/
 references: $(STAMP)
 	$(VENV)/bin/fingersim build
-	$(PY) tests/make_references.py
+	$(VENV)/bin/fingersim references
 
 clean:
 	rm -rf fmu/fmi2 fmu/fmi3 results .pytest_cache docs/_build

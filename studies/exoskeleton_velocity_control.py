@@ -47,7 +47,7 @@ from fingersim import noload
 from fingersim.cosim import System, run_ssp
 from fingersim.disturbance import decay, insert_additive, pulse_times, pulse_train
 from fingersim.export.fmu.builder import build_fmu
-from fingersim.fmurun import fmu_path
+from fingersim.fmurun import captured_output, fmu_path
 from fingersim.models.finger_dynamics import JOINTS, build_dynamics, build_inverse_dynamics
 from fingersim.models.sources import noload_motion_law
 from fingersim.results import write_csv as _write_csv
@@ -330,7 +330,8 @@ def ssp_compare(case, s, res, out, stop, design):
     ssp.parent.mkdir(parents=True, exist_ok=True)
     s.to_ssp(ssp, stop, STEP, name=f"exoskeleton_{case}")
     t0 = time.time()
-    q = run_ssp(ssp)
+    with captured_output() as messages:   # fmpy prints the FMUs' log (the report quotes it)
+        q = run_ssp(ssp)
     dt = time.time() - t0
     n = len(res) - 1
     # the connectors of signals (fmpy also lists the bound parameters' connectors, as 0.0)
@@ -372,7 +373,7 @@ def ssp_compare(case, s, res, out, stop, design):
             "bound_omega_rad_s": bound, "linear_prediction_max_abs_rad_s": lin_pred,
             "observed_minus_linear_prediction_max_abs_rad_s": model_gap,
             "perturbation_peaks_N_m": {"consistent_p": float(np.max(np.abs(p))), "plant_only_d": float(np.max(np.abs(d)))},
-            "within_bound": bool(within),
+            "within_bound": bool(within), "fmu_messages": list(messages),
             "alignment": "fmpy row k = master row k+1 (time t_(k+1)), rows 1..N of the master"}
 
 
@@ -804,7 +805,10 @@ def _report(m):
               f"{k} " + ", ".join(f"{v['angle_error_max_abs_deg'][j]:.2f}" for j in JOINTS) for k, v in c.items())
           + " deg (MCP, PIP, DIP). In the best loop the finger passes slightly beyond the extended pose at the "
           f"cycle ends (max theta_pip = {best['angle_max_deg']['pip']:.2f} deg; the FingerDynamics FMU warns once "
-          "that theta_pip leaves its range [-110, 0] deg; harmless here, the range is a documentation bound).",
+          "that theta_pip leaves its range [-110, 0] deg; harmless here, the range is a documentation bound"
+          + ("; fmpy's SSP runs logged: " + "; ".join(sorted({f"`{msg}`" for v in m["ssp"].values()
+                                                              for msg in v["fmu_messages"]}))
+             if any(v["fmu_messages"] for v in m["ssp"].values()) else "") + ").",
           f"- **Torques against Hasser's limits.** The peak torques of the best loop "
           f"({tq_best} N mm) are {tq_pct} of "
           "Hasser's maximal joint torques (4630, 2280, 775 N mm) and below the actuator's 500 N mm: the fast "

@@ -16,8 +16,6 @@ PNG figures to the output folder. Run with ``fingersim study finger_dynamics``.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import time
 from pathlib import Path
 
@@ -25,7 +23,7 @@ import numpy as np
 
 from fingersim import noload
 from fingersim.data import read_table
-from fingersim.fmurun import INTERFACES, fmu_path, run_fmu
+from fingersim.fmurun import INTERFACES, captured_output, fmu_path, run_fmu
 from fingersim.models.finger_dynamics import JOINTS
 from fingersim.results import write_csv as _write_csv
 from fingersim.results import write_rows as _write_rows
@@ -89,11 +87,11 @@ def _cs_method(path):
 
 
 def _quiet_run(*args, **kw):
-    """run_fmu with the FMU's log messages captured; returns (result, list of message lines)."""
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
+    """run_fmu with the FMU's and the solver's messages captured (the CVode failure this study
+    demonstrates goes into its report, not to the terminal); returns (result, message lines)."""
+    with captured_output() as lines:
         res = run_fmu(*args, **kw)
-    return res, [ln for ln in buf.getvalue().splitlines() if ln.strip()]
+    return res, lines
 
 
 # ------------------------------------------------------------------- FMU inverse dynamics

@@ -7,6 +7,8 @@ the generator or of the runtime rebuilds exactly the FMUs it affects, and a
 plain ``pytest`` never tests an old build.
 """
 
+import datetime as dt
+import re
 import tempfile
 import zipfile
 from pathlib import Path
@@ -46,10 +48,14 @@ def stale_reason(path, model, version, generated, platforms=("linux64",)):
     c_files = [s for s in runtime + list(files) if s.endswith(".c")]
     want = {f"sources/{n}": b for n, b in files.items()}
     want.update({f"sources/{n}": (runtime_dir() / n).read_bytes() for n in runtime})
-    want["modelDescription.xml"] = model_description(model, version, sources=c_files, system=system,
-                                                     fvars=fvars).encode()
     try:
         with zipfile.ZipFile(path) as z:
+            # the FMU's own generation time: only what the generator writes from the model counts
+            stamp = re.search(rb'generationDateAndTime="([^"]*)"', z.read("modelDescription.xml"))
+            when = (dt.datetime.strptime(stamp.group(1).decode(), "%Y-%m-%dT%H:%M:%SZ")
+                    .replace(tzinfo=dt.timezone.utc) if stamp else None)
+            want["modelDescription.xml"] = model_description(model, version, sources=c_files, system=system,
+                                                             fvars=fvars, generated=when).encode()
             have = set(z.namelist())
             for p in platforms:
                 if not PLATFORMS[p].supports(version):
@@ -57,11 +63,13 @@ def stale_reason(path, model, version, generated, platforms=("linux64",)):
                 binary = f"binaries/{PLATFORMS[p].folders[version]}/{model.name}{PLATFORMS[p].suffix}"
                 if binary not in have:
                     return f"no {p} binary"
+            if "model.png" not in have:
+                return "no model.png"
             for name, data in want.items():
                 if name not in have or z.read(name) != data:
                     return f"{name} changed"
-    except zipfile.BadZipFile:
-        return "not a zip file"
+    except (zipfile.BadZipFile, KeyError, ValueError):
+        return "not a zip file with a modelDescription.xml"
     return None
 
 

@@ -475,15 +475,36 @@ def test_errors_are_cosim_errors():
 
 
 # ----------------------------------------------------------------------------- misc
-def test_progress_bar_and_csv(tmp_path, capsys):
+def test_progress_bar_and_csv(tmp_path, capsys, monkeypatch):
+    import fcntl
+    import os
+    import pty
+    import struct
+    import sys
+    import termios
     s = System()
     s.add_fmu("finger", fmu(2, "UnderactuatedFinger"))
     s.add_block("rate", lambda t, u: -0.4, outputs=["w"])
     s.connect("rate.w", "finger.omega")
-    res = s.run(1.2, 1e-3, record=["finger.X3"], progress=True)     # 1200 steps: a bar
-    assert "co-simulation" in capsys.readouterr().err
-    s.run(0.5, 1e-3, progress=True)                                 # 500 steps: no bar
+    res = s.run(1.2, 1e-3, record=["finger.X3"], progress=True)     # 1200 steps, not a terminal: no bar
     assert capsys.readouterr().err == ""
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 80, 0, 0))   # a terminal of 80 columns
+    os.set_blocking(master, False)
+    with os.fdopen(slave, "w") as tty:
+        monkeypatch.setattr(sys, "stderr", tty)
+        s.run(1.2, 1e-3, progress=True)                             # on a terminal: a bar
+        tty.flush()
+        assert "co-simulation" in os.read(master, 65536).decode(errors="replace")
+        s.run(0.5, 1e-3, progress=True)                             # 500 steps: no bar
+        tty.flush()
+        try:
+            shown = os.read(master, 65536)
+        except BlockingIOError:
+            shown = b""
+        assert b"co-simulation" not in shown
+        monkeypatch.undo()
+    os.close(master)
     p = cosim.write_csv(res, tmp_path / "run.csv")
     lines = Path(p).read_text().splitlines()
     assert lines[0] == "time,rate.w,finger.omega,finger.X3"

@@ -32,6 +32,8 @@ two seconds to import).
 :func:`run_sweep`              independent FMU tasks on dask.distributed, resumable
 :class:`Instance`              one FMU instance (FMI 2/3, CS/ME) by variable name
 :func:`run_study`              run one of the studies into a results folder
+:func:`compare`                regression comparison of two results, signal by signal
+:func:`compare_with_reference` an FMU run against its model's shipped reference
 :class:`FingersimError`        the root of every fingersim exception
 =============================  =================================================
 """
@@ -73,6 +75,9 @@ _API = {
     "Instance": "fingersim.fmi",
     "FMUError": "fingersim.fmi",
     "run_study": "fingersim.runner",
+    "compare": "fingersim.regression",
+    "Comparison": "fingersim.regression",
+    "compare_with_reference": "fingersim.references",
     "FingersimError": "fingersim.errors",
     "UserError": "fingersim.errors",
     "DefinitionError": "fingersim.errors",
@@ -96,6 +101,8 @@ if TYPE_CHECKING:   # for type checkers and IDEs; at run time the names load on 
     from .export.fmu.builder import build_fmu, build_fmus
     from .fmi import FMUError, Instance
     from .model import Model
+    from .references import compare_with_reference
+    from .regression import Comparison, compare
     from .runner import run_study
     from .simulate import simulate
     from .sweep import run_sweep

@@ -27,7 +27,8 @@ from .model import Model
 from .models import coupling, dcmotor, finger_dynamics, grasp_object, hand_kinematics, linkage, sources
 
 __all__ = ["MODELS", "LAYOUT", "build", "build_all", "names", "examples", "default_velocity_controller",
-           "modelica_files", "write_modelica", "UnknownModelError", "CONTROLLER_STEP"]
+           "modelica_files", "write_modelica", "UnknownModelError", "CONTROLLER_STEP",
+           "REFERENCE_EXCURSIONS"]
 
 
 class UnknownModelError(UnknownNameError):
@@ -83,6 +84,17 @@ MODELS = {
     "GraspObject": grasp_object.build,
     "ProstheticCoupling": coupling.build,
     "GraspController": default_grasp_controller,
+}
+
+#: excursion of the unbounded inputs in the regression references (:mod:`fingersim.references`):
+#: model -> input -> how far the input moves away from its start value and back (a raised cosine
+#: over the default experiment); inputs not listed keep their start value, inputs with a finite
+#: min and max move to the middle of their range. The controllers see a speed reference and
+#: measurement (and the grasp controller a force, current and motor speed) of the size of the
+#: prosthetic studies, so that their references exercise the control law.
+REFERENCE_EXCURSIONS = {
+    "VelocityController": {"reference": 0.04, "measurement": 0.03},
+    "GraspController": {"reference": 0.04, "measurement": 0.03, "force": 1.5, "current": 0.2, "omega": 2.0},
 }
 
 #: where the models go in the Modelica package FingerSim

@@ -4,15 +4,18 @@ from __future__ import annotations
 
 import argparse
 import functools
+import os
+import re
 import sys
 import time
 from pathlib import Path
 
+from fmpy import platform as fmpy_platform, platform_tuple as fmpy_platform_tuple
 from fmpy.validation import validate_fmu
 
-from . import catalog, population, runner, sweep
+from . import __version__, catalog, crosscheck, population, progress, references, regression, runner, sweep
 from .cosim.single import fmu_description
-from .errors import FingersimError, UserError
+from .errors import FingersimError, UserError, did_you_mean
 from .export.fmu.builder import PLATFORMS, build_fmus
 from .export.fmu.docs import interface_markdown
 
@@ -26,8 +29,20 @@ def _one_line(e):
     return text.strip().splitlines()[0] if text.strip() else type(e).__name__
 
 
+#: -1 quiet, 0 normal, 1 verbose (set by :func:`main`)
+_VERBOSITY = [0]
+
+
 def _progress(msg):
-    print(msg, file=sys.stderr, flush=True)
+    """A progress line on stderr (not under -q)."""
+    if _VERBOSITY[0] >= 0:
+        print(msg, file=sys.stderr, flush=True)
+
+
+def _detail(msg):
+    """A detail line on stderr (only under -v)."""
+    if _VERBOSITY[0] > 0:
+        print(msg, file=sys.stderr, flush=True)
 
 
 def _build_platforms(requested):
@@ -46,8 +61,8 @@ def _build_platforms(requested):
     names = list(dict.fromkeys(n.strip() for n in requested.split(",") if n.strip()))
     unknown = [n for n in names if n not in PLATFORMS]
     if unknown or not names:
-        raise UserError(f"unknown platform {unknown[0] if unknown else requested!r}; "
-                        f"known: {', '.join(PLATFORMS)}")
+        bad = unknown[0] if unknown else requested
+        raise UserError(f"unknown platform {bad!r}{did_you_mean(bad, PLATFORMS)}; known: {', '.join(PLATFORMS)}")
     missing = [n for n in names if not PLATFORMS[n].available()]
     if missing:
         p = PLATFORMS[missing[0]]
@@ -70,18 +85,23 @@ def cmd_build(args):
     names = args.model or catalog.names()
     unknown = [n for n in names if n not in catalog.MODELS]
     if unknown:
-        raise UserError(f"unknown model {unknown[0]!r}; known: {', '.join(catalog.MODELS)}")
+        raise UserError(f"unknown model {unknown[0]!r}{did_you_mean(unknown[0], catalog.MODELS)}; "
+                        f"known: {', '.join(catalog.MODELS)}")
     platforms = _build_platforms(getattr(args, "platforms", None))
     out = Path(args.out)
-    built = [catalog.build(name) for name in names]
+    built = {name: catalog.build(name) for name in names}
     t0 = time.time()
 
     def report(path, made):
         _progress(f"built {path} [{', '.join(made)}] ({time.time() - t0:.1f} s)")
-    build_fmus([(m, v, out / f"fmi{v}" / f"{m.name}.fmu") for m in built for v in args.fmi],
+        _detail(f"  {path.stat().st_size / 1e3:.0f} kB")
+    build_fmus([(m, v, out / f"fmi{v}" / f"{m.name}.fmu") for m in built.values() for v in args.fmi],
                platforms=platforms, jobs=getattr(args, "jobs", None), progress=report)
-    if not args.model:
-        (out / "README.md").write_text(interface_markdown(built, [PLATFORMS[n] for n in platforms]))
+    # the README describes every FMU in the folder: the ones built now and those built before
+    present = [n for n in catalog.MODELS if any((out / f"fmi{v}" / f"{n}.fmu").is_file() for v in (2, 3))]
+    models = [built[n] if n in built else catalog.build(n) for n in present]
+    (out / "README.md").write_text(interface_markdown(models, [PLATFORMS[n] for n in platforms]))
+    _detail(f"wrote {out / 'README.md'} ({len(models)} models)")
     return 0
 
 
@@ -92,7 +112,8 @@ def cmd_validate(args):
     bad = 0
     for f in fmus:
         problems = validate_fmu(str(f))
-        print(f"{f}: {'OK' if not problems else str(len(problems)) + ' problem(s)'}")
+        if problems or _VERBOSITY[0] >= 0:
+            print(f"{f}: {'OK' if not problems else str(len(problems)) + ' problem(s)'}")
         for p in problems:
             print(f"  {p}")
         bad += bool(problems)
@@ -109,6 +130,7 @@ def cmd_study(args):
         _progress(f"study {name} ...")
         runner.run_study(name, out, fmu_dir=Path(args.fmu_dir))
         _progress(f"study {name}: wrote {out}/report.md ({time.time() - t0:.1f} s)")
+        _detail("  " + ", ".join(sorted(p.name for p in out.iterdir())))
     return 0
 
 
@@ -116,6 +138,68 @@ def cmd_modelica(args):
     written = catalog.write_modelica(Path(args.out))
     _progress(f"wrote {len(written)} files under {Path(args.out) / 'FingerSim'}")
     return 0
+
+
+def _reference_arg(text):
+    """A reference given as a CSV file or as the name of a shipped reference (a catalog model)."""
+    if Path(text).is_file() or text.endswith(".csv"):
+        return regression.read_result(text), None, None
+    ref = references.reference_files(text)
+    return regression.read_result(ref.result), ref.inputs, ref.tolerances
+
+
+def cmd_compare(args):
+    if args.tolerances and (args.rtol is not None or args.atol is not None):
+        raise UserError("give either --tolerances FILE or --rtol/--atol, not both")
+    reference, ref_inputs, ref_tol = _reference_arg(args.reference)
+    tolerances = args.tolerances or (ref_tol if args.rtol is None and args.atol is None else None)
+    nominals = None
+    if args.result.endswith(".fmu"):
+        if not Path(args.result).is_file():
+            raise regression.ComparisonInputError(f"{args.result}: no such FMU")
+        inputs = args.inputs or ref_inputs
+        iface = {"cs": "CoSimulation", "me": "ModelExchange", None: None}[args.interface]
+        result = regression.run_fmu_like(args.result, reference, inputs=inputs, interface=iface)
+        nominals = regression.nominal_values(args.result)
+    else:
+        if args.inputs or args.interface:
+            raise UserError("--inputs and --interface apply to an FMU result, not to a CSV file")
+        result = regression.read_result(args.result)
+    c = regression.compare(result, reference, tolerances=tolerances, rtol=args.rtol, atol=args.atol,
+                           nominals=nominals)
+    if not args.quiet_report:
+        report = c.report(worst=len(c.signals) if _VERBOSITY[0] > 0 else args.worst)
+        print(report.splitlines()[0] if _VERBOSITY[0] < 0 else report)
+    if args.plot:
+        c.plot(args.plot, worst=min(args.worst, 4))
+        _progress(f"wrote {args.plot}")
+    return 0 if c.passed else 1
+
+
+def cmd_references(args):
+    written = references.write_references(args.fmu_dir, args.out, progress=_detail)
+    _progress(f"wrote {len(written)} references under {args.out}")
+    return 0
+
+
+def cmd_crosscheck(args):
+    if args.importer:
+        crosscheck.check_command(args.importer)
+    cases = crosscheck.write_bundle(args.out, args.fmu_dir, models=args.model, fmi_versions=args.fmi)
+    platforms = [args.platform] if args.platform else [fmpy_platform, fmpy_platform_tuple]
+    run = [c for c in cases if c.platform in platforms]
+    if args.importer and not run:
+        raise UserError(f"no case for platform {args.platform!r}; the bundle has "
+                        + ", ".join(sorted({c.platform for c in cases})))
+    _progress(f"wrote {len(cases)} cross-check cases under {Path(args.out) / 'fmus'}")
+    if not args.importer:
+        return 0
+    results = crosscheck.run_importer(args.importer, run, Path(args.out) / "results", timeout=args.timeout,
+                                      progress=print if _VERBOSITY[0] >= 0 else None, show_command=_detail)
+    counts = {s: sum(r.status == s for r in results) for s in ("pass", "fail", "error")}
+    print(f"crosscheck: {counts['pass']} passed, {counts['fail']} failed, {counts['error']} errors "
+          f"of {len(results)} cases (importer output under {Path(args.out) / 'results'})")
+    return 0 if counts["pass"] == len(results) else 1
 
 
 def cmd_all(args):
@@ -172,12 +256,69 @@ def cmd_sweep(args):
     return 0
 
 
+DESCRIPTION = """\
+fingersim: Modelica/FMU components for prosthetic and human fingers.
+
+Each model is defined once (CasADi); fingersim generates from it native-C FMUs
+(FMI 2.0 and 3.0, Model Exchange and Co-Simulation) and a Modelica package, runs
+the studies that reproduce two papers over those FMUs, and tests FMUs for
+regressions against references shipped with it.
+
+Start with `fingersim all` (build every FMU, write the Modelica package, validate,
+run every study), or `fingersim build` and then `fingersim study NAME`.
+`fingersim COMMAND --help` describes the options of a command.
+"""
+
+
+def _epilog():
+    return (f"models: {', '.join(catalog.MODELS)}\n"
+            f"studies: {', '.join(STUDIES)} (or all)\n\n"
+            "exit status: 0 success; 1 a build, simulation or comparison failed; 2 a usage mistake "
+            "(one line on stderr)")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit status 2) that suggest the closest known choice."""
+
+    def error(self, message):
+        m = re.search(r"invalid choice: '([^']*)' \(choose from (.*)\)", message)
+        if m:
+            choices = re.findall(r"'([^']*)'", m.group(2))
+            message += did_you_mean(m.group(1), choices)
+        self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+
+
+def _verbosity_options(p, default):
+    """-q/--quiet and -v/--verbose, accepted before and after the command."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("-q", "--quiet", dest="verbosity", action="store_const", const=-1, default=default,
+                   help="print only results and errors (no progress lines, no progress bars)")
+    g.add_argument("-v", "--verbose", dest="verbosity", action="store_const", const=1, default=default,
+                   help="print more detail (sizes of what was written, every signal of a comparison, "
+                        "the importer's command lines)")
+
+
 def parser():
-    p = argparse.ArgumentParser(prog="fingersim", description=__doc__.splitlines()[0] if __doc__ else None)
-    sub = p.add_subparsers(dest="command", required=True)
-    b = sub.add_parser("build", help="build FMUs (FMI 2 and 3) of every model into fmu/")
-    b.add_argument("--model", action="append", help="only this model (repeatable)")
-    b.add_argument("--fmi", type=int, action="append", choices=(2, 3), help="FMI version (default both)")
+    """The argument parser of the ``fingersim`` command."""
+    fmt = argparse.RawDescriptionHelpFormatter
+    p = _Parser(prog="fingersim", description=DESCRIPTION, epilog=_epilog(), formatter_class=fmt)
+    p.add_argument("--version", action="version", version=f"fingersim {__version__}")
+    _verbosity_options(p, 0)
+    common = argparse.ArgumentParser(add_help=False)
+    _verbosity_options(common, argparse.SUPPRESS)
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
+
+    def command(name, help, description=None):
+        return sub.add_parser(name, help=help, description=description or help[0].upper() + help[1:] + ".",
+                              parents=[common], formatter_class=fmt, epilog=_epilog())
+    b = command("build", "build the FMUs (FMI 2 and 3) of every model into fmu/",
+                "Build fmi2/<Model>.fmu and fmi3/<Model>.fmu for every model (or those given) into --out, "
+                "with a binary per platform whose compiler is installed, and write --out/README.md "
+                "describing every FMU in --out.")
+    b.add_argument("--model", action="append", metavar="NAME",
+                   help=f"only this model (repeatable): {', '.join(catalog.MODELS)}")
+    b.add_argument("--fmi", type=int, action="append", choices=(2, 3),
+                   help="only this FMI version (repeatable; default both)")
     b.add_argument("--out", default="fmu", help="output folder (default fmu)")
     b.add_argument("--platforms", metavar="LIST",
                    help="comma-separated binaries to compile: linux64 (gcc), win64 (x86_64-w64-mingw32-gcc), "
@@ -185,21 +326,72 @@ def parser():
                         "default every platform whose compiler is installed")
     b.add_argument("--jobs", "-j", type=_positive_int, metavar="N",
                    help="compiler jobs run side by side (default: the number of CPUs)")
-    mo = sub.add_parser("modelica", help="regenerate the Modelica package modelica/FingerSim")
+    mo = command("modelica", "write the Modelica package FingerSim (generated, self-contained)")
     mo.add_argument("--out", default="modelica", help="folder that receives FingerSim/ (default modelica)")
-    v = sub.add_parser("validate", help="validate every built FMU with fmpy")
-    v.add_argument("--dir", default="fmu")
-    s = sub.add_parser("study", help="run a study (or all) into results/NAME/")
-    s.add_argument("name", help=f"one of {', '.join(STUDIES)}, all")
+    v = command("validate", "validate every built FMU with fmpy (modelDescription, files, variables)")
+    v.add_argument("--dir", default="fmu", help="folder of the built FMUs (default fmu)")
+    s = command("study", "run a study (or all) into results/NAME/",
+                "Run a study over the built FMUs: its report.md (the paper's numbers beside ours), "
+                "metrics.json, CSV data and figures go to --out/NAME/, replacing the previous folder only "
+                "when the study succeeded.")
+    s.add_argument("name", metavar="NAME", help=f"one of {', '.join(STUDIES)}, or all")
     s.add_argument("--out", "--results", dest="out", default="results",
                    help="folder of the results folders (default results)")
-    s.add_argument("--fmu-dir", default="fmu")
-    a = sub.add_parser("all", help="build the FMUs, regenerate the Modelica package, validate, "
-                                   "run every study (what `make demo` runs)")
+    s.add_argument("--fmu-dir", default="fmu", help="folder of the built FMUs (default fmu)")
+    a = command("all", "build the FMUs, write the Modelica package, validate, run every study "
+                       "(what `make demo` runs)")
     a.add_argument("--out", default=".", help="folder that receives fmu/, modelica/ and results/ "
                                                "(default the current directory)")
-    sw = sub.add_parser("sweep", help="run a sweep of FMU runs on dask.distributed, written per task "
-                                      "into --out (rerun to resume)")
+    c = command(
+        "compare", "compare a result (CSV or FMU run) with a reference, signal by signal",
+        "Compare RESULT with REFERENCE at the reference's time points, each signal within "
+        "|result - reference| <= atol + rtol |reference|. Default tolerances: atol = 1e-4 of the "
+        "signal's range in the reference (at least 1e-3 of its largest magnitude; its nominal value if "
+        "it is zero throughout), rtol = 0; a shipped reference brings its tolerance file. "
+        "Exit status 0: every signal within tolerance, 1: a deviation, 2: a usage error.")
+    c.add_argument("result", metavar="RESULT",
+                   help="a CSV file as fmpy writes it, or an FMU (run at the reference's time points)")
+    c.add_argument("reference", metavar="REFERENCE", help="a CSV file, or a model name for its shipped reference "
+                                                          f"({', '.join(catalog.MODELS)})")
+    c.add_argument("--rtol", type=float, help="relative tolerance of every signal (replaces the default 0)")
+    c.add_argument("--atol", type=float, help="absolute tolerance of every signal, in its unit "
+                                              "(replaces the default 1e-4 of its range)")
+    c.add_argument("--tolerances", metavar="FILE", help='per-signal tolerance file (CSV "name","atol","rtol")')
+    c.add_argument("--inputs", metavar="FILE", help="input CSV for an FMU result (default the shipped "
+                                                    "reference's inputs)")
+    c.add_argument("--interface", choices=("cs", "me"), help="interface of an FMU result (default cs)")
+    c.add_argument("--plot", metavar="FILE.png", help="plot the worst signals into this image")
+    c.add_argument("--worst", type=int, default=5, metavar="N", help="signals in the report (default 5)")
+    c.add_argument("--no-report", dest="quiet_report", action="store_true", help="print no report, exit status only")
+    x = command(
+        "crosscheck", "write the FMUs with inputs and references in the FMI cross-check layout, "
+                      "and run an importer on every case",
+        "Write fmus/<2.0|3.0>/<cs|me>/<platform>/fingersim/<version>/<Model>/ (the FMU, "
+        "<Model>_in.csv, <Model>_ref.csv, <Model>_ref.opt, ReadMe.md) under --out. With --importer, "
+        "run that command on every case of this machine's platform and compare its output with "
+        "the reference (per-signal tolerances as `fingersim compare`). Placeholders of the command: "
+        + ", ".join("{" + p + "}" for p in crosscheck.PLACEHOLDERS)
+        + ". Exit status 0: every case passed, 1: a case failed or the importer failed.")
+    x.add_argument("--out", default="crosscheck", help="folder of the bundle (default crosscheck)")
+    x.add_argument("--fmu-dir", default="fmu", help="folder of the built FMUs (default fmu)")
+    x.add_argument("--model", action="append", metavar="NAME", help="only this model (repeatable)")
+    x.add_argument("--fmi", type=int, action="append", choices=(2, 3), help="FMI version (default both)")
+    x.add_argument("--importer", metavar="COMMAND",
+                   help='importer command line, e.g. "python -m fmpy simulate {fmu} --interface-type {fmi_type} '
+                        '--input-file {inputs} --output-file {output} --output-interval {step} '
+                        '--relative-tolerance {rtol}"')
+    x.add_argument("--platform", help="run the importer on the cases of this platform "
+                                      f"(default this machine's: {fmpy_platform}, {fmpy_platform_tuple})")
+    x.add_argument("--timeout", type=float, default=600.0, metavar="SECONDS", help="seconds per case (default 600)")
+    r = command("references", "regenerate the shipped regression references from the built FMUs",
+                "Simulate every model's FMI 3 FMU over its default experiment with the reference inputs and "
+                "write <Model>_ref.csv, <Model>_in.csv and <Model>_tol.csv (what `make references` runs; "
+                "review the diff before committing).")
+    r.add_argument("--fmu-dir", default="fmu", help="folder of the built FMUs (default fmu)")
+    r.add_argument("--out", default=str(references.REFERENCE_DIR),
+                   help="folder of the references (default the package's)")
+    sw = command("sweep", "run a sweep of FMU runs on dask.distributed, written per task "
+                          "into --out (rerun to resume)")
     swk = sw.add_subparsers(dest="kind", required=True)
     g = swk.add_parser("grid", help="every combination of start values over one Co-Simulation FMU")
     g.add_argument("fmu", help="the .fmu file (FMI 2 or 3, Co-Simulation)")
@@ -212,8 +404,9 @@ def parser():
     g.add_argument("--no-series", action="store_true", help="write the per-task summaries only")
     pop = swk.add_parser("population", help="the population sweep: the linkage and the no-load test over "
                                             "DIN 33402-2 hands (fingersim.population)")
-    pop.add_argument("--fmu-dir", default="fmu")
-    pop.add_argument("--percentiles", default="5,25,50,75,95")
+    pop.add_argument("--fmu-dir", default="fmu", help="folder of the built FMUs (default fmu)")
+    pop.add_argument("--percentiles", default="5,25,50,75,95",
+                     help="DIN 33402-2 percentiles of the hands (default 5,25,50,75,95)")
     pop.add_argument("--subjects-per-sex", type=int, help="only the first subjects of Table 9 per sex")
     pop.add_argument("--fmi", type=int, choices=(2, 3), default=3, help="FMI version of the FMUs (default 3)")
     for q in (g, pop):
@@ -226,13 +419,39 @@ def parser():
     return p
 
 
+#: the commands and the options that name a folder or file they write
+_OUTPUTS = {"build": ("out",), "modelica": ("out",), "study": ("out",), "all": ("out",),
+            "crosscheck": ("out",), "references": ("out",)}
+
+
+def _check_writable(folder):
+    """A folder the command will write into: created if missing; a UserError if that is impossible."""
+    p = Path(folder)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise UserError(f"cannot write to {p}: a file of that name exists (give --out a folder)") from None
+    except OSError as e:
+        raise UserError(f"cannot write to {p}: {e.strerror or e}") from None
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise UserError(f"cannot write to {p}: permission denied")
+
+
 def main(argv=None):
+    """Run the ``fingersim`` command; return its exit status."""
     args = parser().parse_args(argv)
+    _VERBOSITY[0] = args.verbosity
+    progress.set_quiet(args.verbosity < 0)
     if getattr(args, "fmi", 1) is None:
         args.fmi = [2, 3]
     handlers = {"build": cmd_build, "validate": cmd_validate, "study": cmd_study, "all": cmd_all,
-                "modelica": cmd_modelica, "sweep": cmd_sweep}
+                "modelica": cmd_modelica, "sweep": cmd_sweep, "compare": cmd_compare,
+                "references": cmd_references, "crosscheck": cmd_crosscheck}
     try:
+        for name in _OUTPUTS.get(args.command, ()):
+            _check_writable(getattr(args, name))
+        if getattr(args, "plot", None):
+            _check_writable(Path(args.plot).parent)
         return handlers[args.command](args)
     except FingersimError as e:
         # one line: the first line of the message (a compiler log follows on the next lines)

@@ -25,7 +25,7 @@ import difflib
 from collections.abc import Iterable
 
 __all__ = ["FingersimError", "UserError", "DefinitionError", "ComputationError", "UnknownNameError",
-           "UnknownParameterError", "UnknownVariableError"]
+           "UnknownParameterError", "UnknownVariableError", "did_you_mean"]
 
 
 class FingersimError(Exception):
@@ -82,10 +82,9 @@ class UnknownNameError(UserError, KeyError):
         """
         known = [str(k) for k in known]
         msg = (f"{where}: " if where else "") + f"unknown {kind or cls.kind} {name!r}"
-        lower = {k.lower(): k for k in reversed(known)}      # case does not hide a near miss
-        close = difflib.get_close_matches(str(name).lower(), list(lower), n=1)
-        if close:
-            msg += f"; did you mean {lower[close[0]]!r}?"
+        close = _closest(name, known)
+        if close is not None:
+            msg += f"; did you mean {close!r}?"
         msg += f" (known: {', '.join(known)})" if known else " (there are none)"
         err = cls(msg)
         err.name, err.known = name, known
@@ -106,3 +105,24 @@ class UnknownVariableError(UnknownNameError):
     """A variable (input, output, state) name that the model, FMU or instance does not have."""
 
     kind = "variable"
+
+
+def _closest(name, known):
+    """The known name closest to a misspelt ``name`` (case first ignored if that finds it), or None."""
+    known = [str(k) for k in known]
+    text = str(name)
+    lower = {k.lower(): k for k in reversed(known)}
+    if text.lower() in lower:
+        return lower[text.lower()]
+    close = difflib.get_close_matches(text, known, n=1, cutoff=0.6)
+    if close:
+        return close[0]
+    hit = difflib.get_close_matches(text.lower(), list(lower), n=1, cutoff=0.6)
+    return lower[hit[0]] if hit else None
+
+
+def did_you_mean(name, known) -> str:
+    """``" (did you mean 'X'?)"`` for the known name closest to a misspelt ``name``, else ``""``
+    (for the one-line messages of unknown names; :meth:`UnknownNameError.of` uses the same search)."""
+    close = _closest(name, known)
+    return f" (did you mean {close!r}?)" if close is not None else ""

@@ -227,8 +227,22 @@ class Model:
         self._update: dict[str, ca.SX] = {}
         self.sample_period: float | None = None
         self.newton_tolerance = 1e-12
+        #: measured limitations of importers with this model (:meth:`add_importer_note`)
+        self.importer_notes: list[str] = []
 
     # ------------------------------------------------------------------ build
+    def add_importer_note(self, text):
+        """Record a measured limitation of an importer with this model; the FMU documentation
+        (``documentation/index.html``, ``fmu/README.md``) states it.
+
+        Parameters
+        ----------
+        text : str
+            One paragraph: the importer and version, what fails, the measurement, the workaround.
+        """
+        check_text(self.name, "importer note", text)
+        self.importer_notes.append(text)
+
     def _add(self, var: Variable) -> ca.SX:
         if not isinstance(var.name, str) or not _IDENT.match(var.name) or keyword.iskeyword(var.name):
             raise ModelDefinitionError(f"{self.name}: variable name {var.name!r} is not a valid identifier")

@@ -62,8 +62,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
+from .progress import bar as progress_bar
 from .cosim.single import simulate_cs
 from .errors import ComputationError, UserError
 
@@ -559,7 +559,7 @@ def run_sweep(fn, tasks, out_dir, *, fmus=None, scheduler=None, workers=None, pr
         progress = sys.stderr.isatty()
     bar = None
     if progress:
-        bar = tqdm(total=len(ids), initial=len(ids) - len(pending), desc="sweep", unit="task")
+        bar = progress_bar(total=len(ids), initial=len(ids) - len(pending), desc="sweep", unit="task")
     used = "serial" if scheduler == "serial" else scheduler if isinstance(scheduler, str) else \
         "local" if scheduler is None else "client"
     nworkers = 1

@@ -51,9 +51,9 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 from fmpy import extract, read_model_description
-from tqdm import tqdm
 
 from ..fmi import Instance
+from ..progress import bar as progress_bar
 from ..results import write_csv as _write_csv
 from .base import (AlgebraicLoopError, BlockError, CosimError, ExperimentError, InvalidConnectionError,
                    NonFiniteError, UnknownComponentError, UnknownVariableError, _finite, _listing, _split)
@@ -537,7 +537,7 @@ class System:
             variable of an FMU, any port of a block); every connected signal
             (both ends of each connection) and every block port is recorded anyway.
         progress : bool
-            Show a tqdm progress bar for runs of more than 1000 steps.
+            Show a progress bar for runs of more than 1000 steps (only when stderr is a terminal).
 
         Returns
         -------
@@ -771,7 +771,7 @@ class _Plan:
 
         bar = None
         if progress and nsteps > _PROGRESS_MIN_STEPS:
-            bar = tqdm(total=nsteps, desc="co-simulation", unit="step", leave=False)
+            bar = progress_bar(total=nsteps, desc="co-simulation", unit="step", leave=False)
         chunk = max(1, nsteps // 200)
         try:
             for k in range(nsteps + 1):

@@ -350,6 +350,14 @@ def build_dynamics(params=None, theta0=(0.0, 0.0, 0.0), omega0=(0.0, 0.0, 0.0)):
     m.add_output("x_tip", kin["tip"][0], "m", "fingertip x in the base frame R2", display_unit="mm")
     m.add_output("y_tip", kin["tip"][1], "m", "fingertip y in the base frame R2 (up)", display_unit="mm")
     _power_outputs(m, omega, tau)
+    m.add_importer_note(
+        "FMPy 0.3.32, Model Exchange with time-varying torque inputs: simulate_fmu sets continuous "
+        "inputs only at the output instants and does not reset CVode there, so this stiff model "
+        "(damping over inertia about 2e5 1/s) sees a staircase of torques applied late; measured by "
+        "the finger_dynamics study with the no-load torque signal: 2.0e-4 rad error at rtol 1e-6, and "
+        "CVode fails (error test at hmin, t = 3.8e-4 s) at rtol 1e-10. Under constant inputs ME agrees "
+        "with CS to 5e-10 rad. Use Co-Simulation (the FMU's own integrator), or an importer that "
+        "restarts its integrator where the inputs change.")
     return m.validate()
 
 

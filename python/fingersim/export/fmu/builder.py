@@ -29,7 +29,8 @@ from .docs import fmu_documentation
 from .kernels import generate_c
 from .symbolic import symbolic_system
 from .variables import fmi_variables
-from .xml import build_description, model_description
+from .icon import model_icon
+from .xml import build_description, generation_time, model_description
 from ...errors import ComputationError
 
 __all__ = ["build_fmu", "build_fmus", "BuildError", "CFLAGS", "WARNING_FLAGS", "Platform", "PLATFORMS",
@@ -356,14 +357,17 @@ def _stage(session, model, fmi_version, fmu_path, index, gen, targets):
         objs = session.runtime_objects(p, fmi_version) + gen["objects"][p.name]
         libs.append(session.library(p, objs, bindir / f"{model.name}{p.suffix}",
                                     f"{model.name} (FMI {fmi_version})"))
+    when = generation_time()
     (root / "modelDescription.xml").write_text(
-        model_description(model, fmi_version, sources=c_files, system=gen["system"], fvars=gen["fvars"]))
+        model_description(model, fmi_version, sources=c_files, system=gen["system"], fvars=gen["fvars"],
+                          generated=when))
+    (root / "model.png").write_bytes(model_icon(model, gen["fvars"]))
     if fmi_version == 3:
         (src / "buildDescription.xml").write_text(build_description(model, c_files))
     doc = root / "documentation"
     doc.mkdir()
     built = [(p, _compiler_version_cached(p.name)) for p in targets]
-    (doc / "index.html").write_text(fmu_documentation(model, fmi_version, built, gen["fvars"]))
+    (doc / "index.html").write_text(fmu_documentation(model, fmi_version, built, gen["fvars"], gen["system"]))
 
     def package():
         failures = []
@@ -376,10 +380,13 @@ def _stage(session, model, fmi_version, fmu_path, index, gen, targets):
             raise BuildError("\n".join(failures))
         fmu_path.parent.mkdir(parents=True, exist_ok=True)
         tmp_zip = fmu_path.with_suffix(".fmu.tmp")
+        stamp = when.timetuple()[:6]   # every entry dated like generationDateAndTime
         with zipfile.ZipFile(tmp_zip, "w", zipfile.ZIP_DEFLATED) as zf:
             for f in sorted(root.rglob("*")):
                 if f.is_file():
-                    zf.write(f, f.relative_to(root).as_posix())
+                    info = zipfile.ZipInfo(f.relative_to(root).as_posix(), date_time=stamp)
+                    info.external_attr = (0o755 if f.suffix in (".so", ".dll") else 0o644) << 16
+                    zf.writestr(info, f.read_bytes(), compress_type=zipfile.ZIP_DEFLATED)
         tmp_zip.replace(fmu_path)
         return fmu_path
     return fmu_path, targets, session.link.submit(package)

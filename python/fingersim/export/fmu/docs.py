@@ -6,10 +6,10 @@ from __future__ import annotations
 import html
 
 from .kernels import cs_only
-from .variables import fmi_variables
+from .variables import dependencies, fmi_variables
 
 __all__ = ["fmu_documentation", "interface_markdown", "platform_rows", "SOLVER_TEXT", "INTERFACE_TEXT",
-           "MACOS_TEXT", "COMPATIBILITY", "compatibility_markdown"]
+           "MACOS_TEXT", "COMPATIBILITY", "compatibility_markdown", "importer_notes", "FEEDTHROUGH_TEXT"]
 
 SOLVER_TEXT = (
     "Co-Simulation integrates the states inside the FMU over each communication step with an "
@@ -208,6 +208,29 @@ def compatibility_markdown():
     return out + [""]
 
 
+#: the generic limitation of importers with outputs that depend directly on inputs
+FEEDTHROUGH_TEXT = (
+    "Co-Simulation, outputs that depend directly on inputs ({outputs}): an importer that reads the "
+    "outputs at a communication point before it sets that point's inputs records them one "
+    "communication step late (FMPy 0.3.32 simulate_fmu does: with the moving inputs of the regression "
+    "references, the row it records at t_k+1 is the output at t_k). Set the inputs, then read the "
+    "outputs; Model Exchange through FMPy is not affected.")
+
+
+def importer_notes(model, system=None):
+    """The importer limitations that affect ``model``'s FMUs: the generic feedthrough one (from
+    the structural dependencies) and the ones the model declares
+    (:meth:`~fingersim.model.Model.add_importer_note`)."""
+    d = dependencies(model, system)
+    inputs = {v.name for v in model.inputs}
+    through = [v.name for v, dep in zip(model.outputs, d["y"]) if inputs & set(dep)]
+    notes = []
+    if through:
+        shown = ", ".join(through[:6]) + (f" and {len(through) - 6} more" if len(through) > 6 else "")
+        notes.append(FEEDTHROUGH_TEXT.format(outputs=shown))
+    return notes + list(model.importer_notes)
+
+
 def _fmt(x):
     return "" if x is None else f"{x:.10g}"
 
@@ -227,9 +250,10 @@ def _sampling_text(model):
             "ends). No Model Exchange interface.")
 
 
-def fmu_documentation(model, fmi_version, built=(), fvars=None):
+def fmu_documentation(model, fmi_version, built=(), fvars=None, system=None):
     """HTML page for ``documentation/index.html``; ``built`` as for :func:`platform_rows`, ``fvars`` the
-    model's FMI variable table (built here if not given)."""
+    model's FMI variable table and ``system`` its symbolic system (built here if not given)."""
+    notes = "\n".join(f"<li>{html.escape(n)}</li>" for n in importer_notes(model, system))
     e = html.escape
     rows = "\n".join(
         f"<tr><td>{e(v.name)}</td><td>{v.vr}</td><td>{v.causality}</td><td>{v.variability}</td>"
@@ -250,6 +274,8 @@ model-specific hand-written code.</p>
 <h2>Start values and bounds</h2>
 <p>{e(INTERFACE_TEXT)}</p>{"<p>" + e(_sampling_text(model)) + "</p>" if model.discretes else ""}
 {_platforms_html(built, fmi_version)}
+<h2>Importer limitations</h2>
+{"<ul>" + notes + "</ul>" if notes else "<p>None known.</p>"}
 <h2>Default experiment</h2>
 <p>{model.start_time:g} s to {model.stop_time:g} s, step {model.step_size:g} s.</p>
 <h2>Variables (SI units)</h2>
@@ -290,13 +316,22 @@ def interface_markdown(models, platforms=()):
            "Model Exchange and Co-Simulation (sampled-data models with discrete-time states: "
            "Co-Simulation only), a binary per platform (below) and its C sources. "
            "Value references are the same in both versions. Units are SI; display units are "
-           "declared for the papers' units.", "", *_platforms_markdown(platforms),
+           "declared for the papers' units. Each FMU carries `model.png`, an icon generated from "
+           "its interface (name, kind, a port per input and output), and `documentation/index.html`, "
+           "which also states the importer limitations that affect it (below, per model). "
+           "`generationDateAndTime` is the time of the build, or the time given by the environment "
+           "variable `SOURCE_DATE_EPOCH` (seconds since 1970, UTC): with it set, two builds of a model "
+           "are byte-identical (every archive entry carries the same date).", "",
+           *_platforms_markdown(platforms),
            "## Solver", "", SOLVER_TEXT, "",
            "## Start values and bounds", "", INTERFACE_TEXT, ""] + compatibility_markdown()
     for m in models:
         out += [f"## {m.name}", "", m.description, ""]
         if cs_only(m):
             out += [f"Co-Simulation only. {_sampling_text(m)}", ""]
+        notes = importer_notes(m)
+        if notes:
+            out += ["Importer limitations:", ""] + [f"- {n}" for n in notes] + [""]
         out += [
                 f"Default experiment: {m.start_time:g} s to {m.stop_time:g} s, step {m.step_size:g} s.",
                 "", "| name | vr | causality | variability | unit | display | start | min | max | description |",

@@ -8,14 +8,38 @@ structure agree between them and with the generated C table.
 from __future__ import annotations
 
 import datetime as _dt
+import os
 from xml.sax.saxutils import quoteattr
 
 from ... import __version__
+from ...errors import UserError
 from ...units import UNITS, DISPLAY_UNITS
 from .kernels import cs_only
 from .variables import dependencies, fmi_variables, model_token
 
-__all__ = ["model_description", "build_description", "LOG_CATEGORIES"]
+__all__ = ["model_description", "build_description", "LOG_CATEGORIES", "generation_time",
+           "SourceDateEpochError"]
+
+
+class SourceDateEpochError(UserError, ValueError):
+    """``SOURCE_DATE_EPOCH`` is set but is not a count of seconds."""
+
+
+def generation_time() -> _dt.datetime:
+    """When an FMU is generated: now (UTC, whole seconds), or the time given by the environment
+    variable ``SOURCE_DATE_EPOCH`` (seconds since 1970-01-01 UTC, the reproducible-builds
+    convention), so that two builds of the same model are byte-identical."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if epoch is None or epoch == "":
+        return _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0)
+    try:
+        seconds = int(epoch)
+        if seconds < 315532800:   # the zip format cannot store times before 1980
+            raise ValueError
+        return _dt.datetime.fromtimestamp(seconds, _dt.timezone.utc)
+    except (ValueError, OverflowError, OSError):
+        raise SourceDateEpochError(f"SOURCE_DATE_EPOCH={epoch!r} is not a count of seconds since 1970 "
+                                   "(at least 315532800, 1980-01-01)") from None
 
 #: log categories of the runtime (name, description)
 LOG_CATEGORIES = (
@@ -70,7 +94,8 @@ def _deps(model, system=None):
     return cont, init
 
 
-def model_description(model, fmi_version, sources=(), generation_tool=None, system=None, fvars=None):
+def model_description(model, fmi_version, sources=(), generation_tool=None, system=None, fvars=None,
+                      generated=None):
     """Return modelDescription.xml text for FMI ``2`` or ``3``.
 
     Parameters
@@ -87,6 +112,8 @@ def model_description(model, fmi_version, sources=(), generation_tool=None, syst
         :func:`~fingersim.export.fmu.variables.fmi_variables` (built here if
         not given; :func:`~fingersim.export.fmu.builder.build_fmu` builds each
         once per FMU).
+    generated : datetime.datetime, optional
+        ``generationDateAndTime`` (default :func:`generation_time`).
     """
     if fmi_version not in (2, 3):
         raise ValueError(f"fmi_version must be 2 or 3, not {fmi_version!r}")
@@ -94,7 +121,7 @@ def model_description(model, fmi_version, sources=(), generation_tool=None, syst
     cont, init = _deps(model, system)
     by_name = {v.name: v for v in fvars}
     tool = generation_tool or f"fingersim {__version__} (CasADi code generation)"
-    date = _dt.datetime(2026, 1, 1, tzinfo=_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    date = (generated or generation_time()).astimezone(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
     token = model_token(model, fvars)
     has_states = bool(model.states)
     me = not cs_only(model)   # discrete-time states: Co-Simulation only
