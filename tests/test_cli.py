@@ -146,7 +146,9 @@ def test_every_option_of_every_command_is_described():
     undescribed = [f"{name} {'/'.join(a.option_strings) or a.dest}"
                    for name, sp in [("fingersim", p)] + list(sub.choices.items())
                    for a in sp._actions if not isinstance(a, argparse._SubParsersAction) and not a.help]
-    assert not undescribed and len(sub.choices) == 8
+    assert not undescribed, undescribed
+    assert set(sub.choices) == {"build", "modelica", "validate", "study", "all", "compare", "crosscheck",
+                                "references", "sweep"}
 
 
 @pytest.mark.parametrize("args,expected", [
