@@ -100,13 +100,13 @@ def test_subsets_frozen_states_and_bad_names():
     dc_gain = p["kt"] / (p["kt"] ** 2 + p["R"] * p["b"]) / p["ratio"]
     assert float(np.real(ct.dcgain(sys))) == pytest.approx(dc_gain, rel=1e-12)
     # unknown names: one error class per kind of name, a user mistake (exit 2), one message form
-    with pytest.raises(UnknownVariableError, match="DCMotor: unknown input 'volts'; did you mean 'voltage'"):
+    with pytest.raises(UnknownVariableError, match=r"DCMotor: unknown input 'volts' \(did you mean 'voltage'"):
         fc.linearize(motor, inputs=["volts"])
     with pytest.raises(UnknownVariableError, match="DCMotor: unknown output or state 'speed'"):
         fc.linearize(motor, outputs=["speed"])
-    with pytest.raises(UnknownParameterError, match=r"unknown parameter 'K'; did you mean 'kt'\? \(known: R, Lm"):
+    with pytest.raises(UnknownParameterError, match=r"unknown parameter 'K' \(did you mean 'kt'\?\); known: R, Lm"):
         fc.linearize(motor, p={"K": 1.0})
-    with pytest.raises(UnknownParameterError, match="DCMotor: unknown parameter 'kT'; did you mean 'kt'"):
+    with pytest.raises(UnknownParameterError, match=r"DCMotor: unknown parameter 'kT' \(did you mean 'kt'"):
         dcmotor.build({"kT": 1.0})
 
 

@@ -60,8 +60,8 @@ def test_a_failing_call_is_one_error_with_status_function_time_and_log(fmu_dir, 
 
 def test_unknown_names_and_interfaces(fmu_dir):
     with Instance(_path(fmu_dir, 3), "CS", "motor") as inst:
-        with pytest.raises(UnknownVariableError, match=r"motor \(DCMotor\): unknown variable 'volts'; "
-                                                       r"did you mean 'voltage'\?"):
+        with pytest.raises(UnknownVariableError, match=r"motor \(DCMotor\): unknown variable 'volts' "
+                                                       r"\(did you mean 'voltage'\?\)"):
             inst.get("volts")
     with pytest.raises(ValueError, match="kind must be 'CS' or 'ME'"):
         Instance(_path(fmu_dir, 3), "SE")

@@ -22,6 +22,8 @@ def _record(monkeypatch):
 
 
 def test_runtime_and_kernels_compiled_once(monkeypatch, tmp_path):
+    # one generation date for both builds (else generationDateAndTime tells them apart)
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1765800000")
     calls = _record(monkeypatch)
     models = [catalog.build("DCMotor"), catalog.build("ProstheticCoupling")]
     paths = builder.build_fmus([(m, v, tmp_path / f"fmi{v}" / f"{m.name}.fmu") for m in models for v in (2, 3)],

@@ -66,7 +66,7 @@ def test_numpy_values_are_written_as_json(tmp_path):
 
 
 def test_unknown_study():
-    with pytest.raises(UserError, match=r"unknown study 'nope' \(known: linkage_kinematics"):
+    with pytest.raises(UserError, match=r"unknown study 'nope'; known: linkage_kinematics"):
         runner.load_study("nope")
 
 

@@ -215,24 +215,24 @@ def test_every_unknown_name_is_one_error_with_one_message_form():
     for c in names:
         assert issubclass(c, UnknownNameError) and issubclass(c, KeyError) and c.exit_status == 2, c
     cases = [
-        (lambda: catalog.build("DCmotor"), "unknown model 'DCmotor'; did you mean 'DCMotor'?"),
+        (lambda: catalog.build("DCmotor"), "unknown model 'DCmotor' (did you mean 'DCMotor'?)"),
         (lambda: runner.load_study("linkage_kinematic"), "did you mean 'linkage_kinematics'?"),
-        (lambda: dcmotor.build({"Rr": 1.0}), "DCMotor: unknown parameter 'Rr'; did you mean 'R'?"),
+        (lambda: dcmotor.build({"Rr": 1.0}), "DCMotor: unknown parameter 'Rr' (did you mean 'R'?)"),
         (lambda: grasp_object.build(stiffness=1.0), "GraspObject: unknown parameter 'stiffness'"),
         (lambda: linkage.build(masses={"m_crnk": 1.0}), "did you mean 'm_crank'?"),
         (lambda: finger_dynamics.parameter_values({"m4": 1.0}), "finger dynamics: unknown parameter 'm4'"),
         (lambda: hand_kinematics.build(params={"nope": 1.0}), "hand kinematics: unknown parameter 'nope'"),
-        (lambda: simulate.Simulator(dcmotor.build(), {"Lmm": 1.0}), "DCMotor: unknown parameter 'Lmm'; did you "
-                                                                     "mean 'Lm'?"),
+        (lambda: simulate.Simulator(dcmotor.build(), {"Lmm": 1.0}), "DCMotor: unknown parameter 'Lmm' (did you "
+                                                                     "mean 'Lm'?)"),
     ]
     for call, text in cases:
         with pytest.raises(UnknownNameError) as e:
             call()
-        assert text in str(e.value) and "(known: " in str(e.value), str(e.value)
+        assert text in str(e.value) and "; known: " in str(e.value), str(e.value)
         assert str(e.value).count("\n") == 0 and not str(e.value).startswith(("'", '"'))
     assert issubclass(cosim.UnknownVariableError, UnknownNameError)
     assert isinstance(UnknownParameterError.of("x", [], where="M"), UnknownParameterError)
-    assert str(UnknownParameterError.of("x", [], where="M")) == "M: unknown parameter 'x' (there are none)"
+    assert str(UnknownParameterError.of("x", [], where="M")) == "M: unknown parameter 'x'; there are none"
 
 
 def test_every_module_imports_alone():

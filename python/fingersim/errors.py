@@ -81,11 +81,8 @@ class UnknownNameError(UserError, KeyError):
             An instance of ``cls`` (raise it).
         """
         known = [str(k) for k in known]
-        msg = (f"{where}: " if where else "") + f"unknown {kind or cls.kind} {name!r}"
-        close = _closest(name, known)
-        if close is not None:
-            msg += f"; did you mean {close!r}?"
-        msg += f" (known: {', '.join(known)})" if known else " (there are none)"
+        msg = (f"{where}: " if where else "") + f"unknown {kind or cls.kind} {name!r}{did_you_mean(name, known)}"
+        msg += f"; known: {', '.join(known)}" if known else "; there are none"
         err = cls(msg)
         err.name, err.known = name, known
         return err
