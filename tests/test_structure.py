@@ -255,3 +255,49 @@ def test_no_test_module_imports_another():
                 mods = [node.module]
             offenders += [(f.name, m) for m in mods if m.split(".")[-1].startswith("test_") or m.startswith("tests.")]
     assert not offenders
+
+
+# ------------------------------------------------------------------ thin studies
+STUDIES_DIR = Path(__file__).resolve().parent.parent / "studies"
+#: the longest function a study may have: a study orchestrates library functions, writes
+#: its files, draws its figures and assembles its report from short section builders
+STUDY_FUNCTION_LINES = 60
+
+
+def _long_study_functions(path):
+    tree = ast.parse(path.read_text())
+    return sorted((n.end_lineno - n.lineno + 1, n.name) for n in ast.walk(tree)
+                  if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))
+                  and n.end_lineno - n.lineno + 1 > STUDY_FUNCTION_LINES)
+
+
+def _not_yet_thin(name):
+    return pytest.param(name, marks=pytest.mark.xfail(strict=True, reason="issue 10: study not yet thin"))
+
+
+@pytest.mark.parametrize("study", [
+    # group a
+    _not_yet_thin("finger_dynamics"),
+    _not_yet_thin("hand_kinematics"),
+    _not_yet_thin("linkage_kinematics"),
+    # ---
+    "fmu_benchmark",
+    _not_yet_thin("prosthetic_grasp"),
+    # ---
+    # group b
+    _not_yet_thin("exoskeleton_velocity_control"),
+    _not_yet_thin("population_sweep"),
+    _not_yet_thin("prosthetic_velocity_control"),
+])
+def test_studies_are_thin(study):
+    """Every function of a study is at most STUDY_FUNCTION_LINES long (library logic lives in
+    the library, reports are built from short sections)."""
+    assert (STUDIES_DIR / f"{study}.py").is_file()
+    long = _long_study_functions(STUDIES_DIR / f"{study}.py")
+    assert not long, f"studies/{study}.py: functions longer than {STUDY_FUNCTION_LINES} lines: {long}"
+
+
+def test_every_study_is_checked_for_thinness():
+    listed = {"finger_dynamics", "hand_kinematics", "linkage_kinematics", "fmu_benchmark", "prosthetic_grasp",
+              "exoskeleton_velocity_control", "population_sweep", "prosthetic_velocity_control"}
+    assert {p.stem for p in STUDIES_DIR.glob("*.py")} - {"__init__"} == listed
