@@ -279,7 +279,7 @@ def _not_yet_thin(name):
     # group a
     _not_yet_thin("finger_dynamics"),
     _not_yet_thin("hand_kinematics"),
-    _not_yet_thin("linkage_kinematics"),
+    "linkage_kinematics",
     # ---
     "fmu_benchmark",
     _not_yet_thin("prosthetic_grasp"),
