@@ -25,23 +25,19 @@ Writes ``report.md``, ``metrics.json``, the sweeps' folders, CSVs and PNG
 figures to the output folder. Run with ``fingersim study population_sweep``.
 """
 
+
 from __future__ import annotations
 
 import os
 import time
 from pathlib import Path
 
-import numpy as np
-
 from fingersim import noload, population
 from fingersim.fmurun import fmu_path
-from fingersim.models import linkage
 from fingersim.models.finger_dynamics import JOINTS
-from fingersim.population import LINK_STEP, PERCENTILES, READINGS, SAMPLES, SEXES, INV_OUTPUTS, LINK_OUTPUTS
-from fingersim.results import write_rows as _write_rows
+from fingersim.population import DIST_KEYS, PERCENTILES, READINGS, SAMPLES, SEXES
+from fingersim.results import write_csv, write_rows
 from fingersim.runner import StudyResult
-from fingersim.simulate import simulate
-from fingersim.sweep import META_COLUMNS
 from fingersim.timing import faster_sentence, load_average, machine_load, speedup_sentences
 
 #: FMI version and interface used for the sweep
@@ -49,167 +45,10 @@ FMI_VERSION = 3
 INTERFACE = "CoSimulation"
 #: the no-load reading for the torques and powers (the paper's, see fingersim.noload) and for the speeds
 READING_DYN, READING_SPEED = READINGS
-LENGTH_OUTPUTS = LINK_OUTPUTS[1:]   # every output but the crank angle scales with the size
-#: the per-case scalar results of the no-load test that the distribution tables summarise
-DIST_KEYS = ([f"peak_tau_{j}_N_mm" for j in JOINTS] + [f"peak_tau_{j}_pct_hasser" for j in JOINTS]
-             + [f"mean_P_{j}_W" for j in JOINTS] + ["mean_power_W"] + [f"max_P_{j}_W" for j in JOINTS]
-             + [f"omega_max_{j}_rad_s" for j in JOINTS])
 #: the ways the sweep is run and timed: serially in this process, on a LocalCluster
 SCHEDULERS = ("serial", "local")
 #: numbers of tasks of the cost-growth benchmark (None: every no-load task)
 BENCHMARK_SIZES = (8, 16, 32, 64, None)
-
-
-# ------------------------------------------------------------------------------ the sweep's rows
-def _linkage_cases(res):
-    """The linkage rows of a sweep as ``{"metrics", "series"}`` (series read back from its folder)."""
-    out = []
-    for i, row in enumerate(res.rows):
-        m = {"key": row["id"], "sex": row["sex"], "percentile": row["percentile"], "scale": row["scale"]}
-        m.update({k: v for k, v in row.items() if k not in m and k not in ("id", "task", *META_COLUMNS)})
-        s = res.series(i)
-        out.append({"metrics": m, "series": {n: s[n] for n in s.dtype.names}})
-    return out
-
-
-def _noload_cases(res):
-    """The no-load rows as ``{key, sex, percentile, subject, cycles, L_total_mm, A: {...}, B: {...}}``."""
-    out = []
-    for row in res.rows:
-        m = {"key": row["id"], "sex": row["sex"], "percentile": row["percentile"], "subject": row["subject"],
-             "cycles": row["cycles"], "L_total_mm": row["L_total_mm"]}
-        for rd in READINGS:
-            m[rd] = {k[:-len(rd) - 1]: v for k, v in row.items() if k.endswith("_" + rd)}
-        out.append(m)
-    return out
-
-
-def _same(a, b):
-    """The two runs of the sweep gave the same numbers (bitwise), series included."""
-    def strip(rows):
-        return [{k: v for k, v in r.items() if k not in META_COLUMNS} for r in rows]
-    for name in a:
-        if strip(a[name].rows) != strip(b[name].rows):
-            return False
-    for i in range(len(a["linkage"].ids)):
-        x, y = a["linkage"].series(i), b["linkage"].series(i)
-        if x.dtype != y.dtype or any(not np.array_equal(x[n], y[n]) for n in x.dtype.names):
-            return False
-    return True
-
-
-# ------------------------------------------------------------------------------ summary
-def _stats(values):
-    v = np.asarray(values, dtype=float)
-    return {"n": int(v.size), "mean": float(v.mean()), "sd": float(v.std(ddof=1)) if v.size > 1 else 0.0,
-            "min": float(v.min()), "max": float(v.max())}
-
-
-def _scaling_law(link, ref):
-    """max over hands and outputs of max_t |y(s) - s y(1)| / max_t |s y(1)|, and per hand."""
-    per_hand, worst = {}, (0.0, None, None)
-    for c in link:
-        s = c["metrics"]["scale"]
-        devs = {}
-        for k in LENGTH_OUTPUTS:
-            law = s * ref["series"][k]
-            devs[k] = float(np.max(np.abs(c["series"][k] - law)) / np.max(np.abs(law)))
-        devs["alpha"] = float(np.max(np.abs(c["series"]["alpha"] - ref["series"]["alpha"])))
-        k = max(LENGTH_OUTPUTS, key=devs.get)
-        per_hand[c["metrics"]["key"]] = {"max_rel_deviation": devs[k], "worst_output": k,
-                                         "alpha_max_abs_deviation_rad": devs["alpha"]}
-        if devs[k] >= worst[0]:
-            worst = (devs[k], c["metrics"]["key"], k)
-    return {"max_rel_deviation": worst[0], "worst_hand": worst[1], "worst_output": worst[2],
-            "alpha_max_abs_deviation_rad": max(v["alpha_max_abs_deviation_rad"] for v in per_hand.values()),
-            "per_hand": per_hand}
-
-
-def _flat(m):
-    row = {k: m[k] for k in ("key", "sex", "percentile", "subject", "cycles", "L_total_mm")}
-    for rd in (READING_DYN, READING_SPEED):
-        for k, v in m[rd].items():
-            row[f"{k}_{rd}"] = v
-    return row
-
-
-# ------------------------------------------------------------------------------ figures
-def _figures(out, link, ref_link, dyn_cases, hasser, percentiles):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    # linkage: tip speed of every hand and the scaled reference
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    cmap = plt.get_cmap("viridis")
-    for c in link:
-        m = c["metrics"]
-        col = cmap(PERCENTILES.index(m["percentile"]) / (len(PERCENTILES) - 1) if m["percentile"] in PERCENTILES
-                   else 0.5)
-        ls = "-" if m["sex"] == "M" else "--"
-        axes[0].plot(c["series"]["time"], 1e3 * c["series"]["V3"], ls, color=col,
-                     label=f"{m['sex']} P{m['percentile']} (s = {m['scale']:.4f})")
-        axes[1].plot(1e3 * c["series"]["X3"], 1e3 * c["series"]["Y3"], ls, color=col)
-    axes[0].plot(ref_link["series"]["time"], 1e3 * ref_link["series"]["V3"], "k:", label="design, 80 mm")
-    axes[1].plot(1e3 * ref_link["series"]["X3"], 1e3 * ref_link["series"]["Y3"], "k:")
-    axes[0].set_xlabel("time (s)")
-    axes[0].set_ylabel("tip speed V3 (mm/s)")
-    axes[0].set_title("linkage tip speed, DIN 33402-2 hands (solid men, dashed women)")
-    axes[0].legend(fontsize=6, ncol=2)
-    axes[1].set_xlabel("X3 (mm)")
-    axes[1].set_ylabel("Y3 (mm)")
-    axes[1].set_aspect("equal")
-    axes[1].set_title("tip paths (A at the origin)")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "fig_linkage_tip_speed.png", dpi=120)
-    plt.close(fig)
-
-    # no-load: peak torque (% of Hasser's limit) against the subject's cycles
-    subj = [c for c in dyn_cases if c["subject"] not in ("mean", "Table 11")]
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), sharey=False)
-    for ax, j in zip(axes, JOINTS):
-        for sex, mk in (("M", "o"), ("F", "s")):
-            for p in percentiles:
-                pts = [c for c in subj if c["sex"] == sex and c["percentile"] == p]
-                if not pts:
-                    continue
-                col = cmap(PERCENTILES.index(p) / (len(PERCENTILES) - 1) if p in PERCENTILES else 0.5)
-                ax.scatter([c["cycles"] + (0.15 if sex == "F" else -0.15) for c in pts],
-                           [c[READING_DYN][f"peak_tau_{j}_pct_hasser"] for c in pts], marker=mk, s=18,
-                           color=col, label=f"{sex} P{p}", alpha=0.8)
-        ax.set_xlabel("cycles in 10 s (subject's N, Table 9)")
-        ax.set_ylabel(f"peak |C_m| {j.upper()} (% of Hasser's {hasser[j]:g} N mm)")
-        ax.set_title(f"{j.upper()}, reading {READING_DYN}")
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=6, ncol=2)
-    fig.tight_layout()
-    fig.savefig(out / "fig_peak_torque_vs_cycles.png", dpi=120)
-    plt.close(fig)
-
-    # box plots per sex
-    groups = [("peak_tau_{j}_pct_hasser", "peak |C_m| (% of Hasser's limit)"),
-              ("max_P_{j}_W", "max joint power max_t P_j (W)"),
-              ("mean_P_{j}_W", "mean joint power (W)")]
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4.4))
-    for ax, (pat, lab) in zip(axes, groups):
-        data, labels = [], []
-        for j in JOINTS:
-            for sex, _ in SEXES:
-                data.append([c[READING_DYN][pat.format(j=j)] for c in subj if c["sex"] == sex])
-                labels.append(f"{j.upper()}\n{sex}")
-        bp = ax.boxplot(data, patch_artist=True)
-        ax.set_xticks(range(1, len(labels) + 1), labels)
-        for i, b in enumerate(bp["boxes"]):
-            b.set_facecolor("C0" if i % 2 == 0 else "C3")
-            b.set_alpha(0.5)
-        ax.set_ylabel(lab)
-        ax.grid(alpha=0.3)
-    axes[1].set_title(f"no-load test across the population (reading {READING_DYN}; sizes P5-P95 x Table 9 subjects)")
-    fig.tight_layout()
-    fig.savefig(out / "fig_population_boxplots.png", dpi=120)
-    plt.close(fig)
 
 
 # --------------------------------------------------------------------------------- main
@@ -241,168 +80,210 @@ def main(out_dir, fmu_dir="fmu", workers=None, *, percentiles=PERCENTILES, subje
     percentiles = tuple(percentiles)
     pub = noload.published()
     hasser = dict(pub["hasser_max_torque"])
-    inv_fmu = fmu_path(fmu_dir, "FingerInverseDynamics", FMI_VERSION)
-    inv_fmu2 = fmu_path(fmu_dir, "FingerInverseDynamics", 2)
-    dyn_specs = population.noload_tasks(percentiles, subjects_per_sex)
-
-    # -------------------------------------------------------------------- run and time
-    timing, results = {}, {}
-    load_before = load_average()
-    for mode in schedulers:
-        t0 = time.perf_counter()
-        results[mode] = population.run_population_sweep(
-            out / f"sweep_{mode}", fmu_dir, scheduler=None if mode == "local" else mode, workers=workers,
-            percentiles=percentiles, subjects_per_sex=subjects_per_sex, restart=True, fmi_version=FMI_VERSION)
-        timing[mode] = time.perf_counter() - t0
-    load_after = load_average()
     modes = list(schedulers)
-    identical = {m: _same(results[modes[0]], results[m]) for m in modes[1:]}
-    if not all(identical.values()):
-        raise RuntimeError(f"the schedulers disagree: {identical}")
-    final = results[modes[-1]]
-    link_res = _linkage_cases(final["linkage"])
-    dyn_m = _noload_cases(final["noload"])
+    results, timing, identical = _run_schedulers(out, fmu_dir, workers, percentiles, subjects_per_sex, modes)
+    link = population.linkage_results(results[modes[-1]]["linkage"])
+    dyn = population.noload_results(results[modes[-1]]["noload"])
     bench = population.sweep_benchmark(fmu_dir, workers=workers, sizes=benchmark_sizes,
                                        fmi_version=FMI_VERSION) if benchmark_sizes else None
-    cpu = population.task_cpu_comparison(fmu_dir, fmi_version=FMI_VERSION)
-
-    # -------------------------------------------------------------------- FMU vs CasADi
-    pick = []
-    for want in ("Table11_mean_men",
-                 f"M_P{percentiles[len(percentiles) // 2]}_mean",
-                 f"F_P{percentiles[0]}_mean", f"M_P{percentiles[-1]}_mean"):
-        pick += [s for s in dyn_specs if s["id"] == want and s not in pick]
-    subj_specs = [s for s in dyn_specs if s["subject"] not in ("mean", "Table 11")]
-    if subj_specs:   # the fastest and the slowest subject
-        pick.append(max(subj_specs, key=lambda s: (s["cycles"], s["percentile"])))
-        pick.append(min(subj_specs, key=lambda s: (s["cycles"], -s["percentile"])))
-    xcheck = []
-    sweep_by_key = {c["key"]: c for c in dyn_m}
-    sweep_vs_casadi = 0.0
-    for spec in pick:
-        k, n, prm = spec["id"], spec["cycles"], population.hand_parameters(spec)
-        for rd in READINGS:
-            cas = noload.inverse_dynamics_along_law(n, rd, prm, SAMPLES)
-            cn = population.noload_numbers(cas, hasser)
-            for label, f in (("FMI3 CS", inv_fmu), ("FMI2 CS", inv_fmu2)):
-                fr = population.inverse_dynamics_fmu(f, prm, n, rd)
-                dev = max(float(np.max(np.abs(fr[o] - cas[o])) / np.max(np.abs(cas[o]))) for o in INV_OUTPUTS)
-                fn = population.noload_numbers(fr, hasser)
-                ndev = max(abs(fn[q] - cn[q]) / abs(cn[q]) for q in cn)
-                xcheck.append({"key": k, "reading": rd, "fmu": label, "max_rel_deviation_series": dev,
-                               "max_rel_deviation_numbers": float(ndev),
-                               "mean_power_W_fmu": fn["mean_power_W"], "mean_power_W_casadi": cn["mean_power_W"]})
-            # the sweep's own numbers (from the scheduler runs) against CasADi
-            sweep_vs_casadi = max(sweep_vs_casadi, max(abs(sweep_by_key[k][rd][q] - cn[q]) / abs(cn[q])
-                                                       for q in cn))
-
-    # -------------------------------------------------------------------- linkage results
-    ref_link = link_res[0]
-    hands = link_res[1:]
-    law = _scaling_law(hands, ref_link)
-    # the linkage FMU against the CasADi model (fingersim.simulate: CVODES + Newton) for the middle size
-    grid = np.round(np.arange(0.0, linkage.DURATION + LINK_STEP / 2, LINK_STEP), 12)
-    link_x = []
-    for c in hands:
-        mc = c["metrics"]
-        if mc["percentile"] != percentiles[len(percentiles) // 2]:
-            continue
-        cas = simulate(linkage.build(scale=mc["scale"]), grid)
-        if len(cas) != len(c["series"]["time"]) or np.max(np.abs(cas["time"] - c["series"]["time"])) > 1e-9:
-            raise RuntimeError("linkage FMU and CasADi grids differ")
-        dev = {k: float(np.max(np.abs(c["series"][k] - cas[k])) / np.max(np.abs(cas[k]))) for k in LENGTH_OUTPUTS}
-        k = max(dev, key=dev.get)
-        link_x.append({"key": mc["key"], "scale": mc["scale"], "max_rel_deviation": dev[k], "worst_output": k,
-                       "tip_speed_start_mm_s_casadi": 1e3 * float(cas["V3"][0]),
-                       "tip_speed_end_mm_s_casadi": 1e3 * float(cas["V3"][-1])})
-    link_rows = [c["metrics"] for c in link_res]
-    _write_rows(out / "linkage_hands.csv", link_rows, list(link_rows[0]))
-    cols = {"time_s": ref_link["series"]["time"]}
-    for c in link_res:
-        cols[f"V3_{c['metrics']['key']}_mm_s"] = 1e3 * c["series"]["V3"]
-    with open(out / "linkage_tip_speed.csv", "w") as fh:
-        fh.write(",".join(cols) + "\n")
-        for row in np.column_stack(list(cols.values())):
-            fh.write(",".join(f"{v:.12g}" for v in row) + "\n")
-
-    # -------------------------------------------------------------------- no-load results
-    flat = [_flat(m) for m in dyn_m]
-    _write_rows(out / "noload_cases.csv", flat, list(flat[0]))
-    subj = [m for m in dyn_m if m["subject"] not in ("mean", "Table 11")]
-    dist, dist_rows = {}, []
-    for sex, name in SEXES:
-        grp = [m for m in subj if m["sex"] == sex]
-        if not grp:
-            continue
-        dist[name] = {}
-        for rd in (READING_DYN, READING_SPEED):
-            dist[name][rd] = {q: _stats([m[rd][q] for m in grp]) for q in DIST_KEYS}
-            for q in DIST_KEYS:
-                dist_rows.append({"sex": name, "reading": rd, "quantity": q, **dist[name][rd][q]})
-    _write_rows(out / "noload_distribution.csv", dist_rows, list(dist_rows[0]))
-    _write_rows(out / "fmu_vs_casadi.csv", xcheck, list(xcheck[0]))
-
-    def closest(rd):
-        best = max(subj, key=lambda m: max(m[rd][f"peak_tau_{j}_pct_hasser"] for j in JOINTS))
-        j = max(JOINTS, key=lambda j: best[rd][f"peak_tau_{j}_pct_hasser"])
-        return {"key": best["key"], "sex": best["sex"], "percentile": best["percentile"],
-                "subject": best["subject"], "cycles": best["cycles"], "joint": j,
-                "peak_tau_N_mm": best[rd][f"peak_tau_{j}_N_mm"], "pct_of_limit": best[rd][f"peak_tau_{j}_pct_hasser"]}
-
-    # size effect at fixed N: the largest relative change of each number between the extreme sizes
-    size_effect = {}
-    for sex, name in SEXES:
-        lo = next((m for m in dyn_m if m["key"] == f"{sex}_P{percentiles[0]}_mean"), None)
-        hi = next((m for m in dyn_m if m["key"] == f"{sex}_P{percentiles[-1]}_mean"), None)
-        if lo and hi and lo is not hi:
-            size_effect[name] = {q: 100.0 * (hi[READING_DYN][q] - lo[READING_DYN][q]) / lo[READING_DYN][q]
-                                 for q in DIST_KEYS if not q.startswith("omega")}
-
-    timing_m = {f"{m}_s": timing[m] for m in modes}
-    if "serial" in timing:
-        for m in modes:
-            if m != "serial":
-                timing_m[f"speedup_{m}"] = timing["serial"] / timing[m]
-    timing_m["workers"] = workers
-    timing_m["cpu_count"] = os.cpu_count()
-    timing_m["machine_load"] = machine_load(load_before, load_after, os.cpu_count())
-    sp = {m: timing_m[f"speedup_{m}"] for m in modes if f"speedup_{m}" in timing_m}
-    timing_m["interpretation"] = (speedup_sentences(sp, workers, timing_m["machine_load"]["loaded"])
-                                  + ([faster_sentence({m: timing[m] for m in modes})] if len(modes) > 1 else []))
-    timing_m["tasks"] = len(link_res) + len(dyn_m)
-    timing_m["fmu_runs_per_sweep"] = len(link_res) + 2 * len(dyn_m)
-    timing_m["task_cpu"] = cpu
-    timing_m["benchmark"] = bench
-
-    metrics = {
-        "swept": {"percentiles": list(percentiles), "sexes": [s for s, _ in SEXES],
-                  "subjects_per_sex": {name: len({m["subject"] for m in subj if m["sex"] == sex})
-                                       for sex, name in SEXES},
-                  "linkage_hands": len(hands), "noload_cases": len(dyn_m),
-                  "fmu": f"FMI {FMI_VERSION} {INTERFACE}", "samples_per_cycle": SAMPLES},
-        "linkage": {"cases": link_rows, "scaling_law": law},
-        "noload": {"cases": dyn_m, "distribution": dist, "closest_to_limits": {rd: closest(rd) for rd in
-                                                                                (READING_DYN, READING_SPEED)},
-                   "size_effect_P_lo_to_P_hi_pct": size_effect, "hasser_limit_N_mm": hasser,
-                   "reading_torques_powers": READING_DYN, "reading_speeds": READING_SPEED},
-        "fmu_vs_casadi": {"cases": xcheck, "linkage": link_x,
-                          "max_rel_deviation_series": max(x["max_rel_deviation_series"] for x in xcheck),
-                          "max_rel_deviation_numbers": max(x["max_rel_deviation_numbers"] for x in xcheck),
-                          "sweep_numbers_max_rel_deviation": sweep_vs_casadi},
-        "schedulers": modes,
-        "schedulers_identical": identical,
-        "timing": timing_m,
-    }
-    _figures(out, hands, ref_link, dyn_m, hasser, percentiles)
+    timing.update({"tasks": len(link) + len(dyn), "fmu_runs_per_sweep": len(link) + 2 * len(dyn),
+                   "task_cpu": population.task_cpu_comparison(fmu_dir, fmi_version=FMI_VERSION),
+                   "benchmark": bench})
+    picks = population.crosscheck_tasks(population.noload_tasks(percentiles, subjects_per_sex), percentiles)
+    fmus = {"FMI3 CS": fmu_path(fmu_dir, "FingerInverseDynamics", FMI_VERSION),
+            "FMI2 CS": fmu_path(fmu_dir, "FingerInverseDynamics", 2)}
+    xcheck = population.fmu_vs_casadi(picks, fmus, dyn, hasser)
+    xcheck["linkage"] = population.linkage_vs_casadi(link[1:], percentiles[len(percentiles) // 2])
+    metrics = _metrics(percentiles, link, dyn, xcheck, hasser)
+    metrics.update({"schedulers": modes, "schedulers_identical": identical, "timing": timing})
+    _write_files(out, link, dyn, xcheck["cases"])
+    _figures(out, link[1:], link[0], dyn, hasser, percentiles)
     metrics["runtime_s"] = time.time() - t_start
     return StudyResult(metrics, _report(metrics, pub))
 
 
+def _run_schedulers(out, fmu_dir, workers, percentiles, subjects_per_sex, modes):
+    """Run the sweep with each scheduler into ``sweep_<scheduler>/``; the results must agree bitwise.
+
+    Returns the results per scheduler, the timing metrics of the runs and which agree with the first.
+    """
+    wall, results = {}, {}
+    load_before = load_average()
+    for mode in modes:
+        t0 = time.perf_counter()
+        results[mode] = population.run_population_sweep(
+            out / f"sweep_{mode}", fmu_dir, scheduler=None if mode == "local" else mode, workers=workers,
+            percentiles=percentiles, subjects_per_sex=subjects_per_sex, restart=True, fmi_version=FMI_VERSION)
+        wall[mode] = time.perf_counter() - t0
+    load_after = load_average()
+    identical = {m: population.sweeps_identical(results[modes[0]], results[m]) for m in modes[1:]}
+    if not all(identical.values()):
+        raise RuntimeError(f"the schedulers disagree: {identical}")
+    timing = {f"{m}_s": wall[m] for m in modes}
+    if "serial" in wall:
+        for m in modes:
+            if m != "serial":
+                timing[f"speedup_{m}"] = wall["serial"] / wall[m]
+    timing["workers"] = workers
+    timing["cpu_count"] = os.cpu_count()
+    timing["machine_load"] = machine_load(load_before, load_after, os.cpu_count())
+    sp = {m: timing[f"speedup_{m}"] for m in modes if f"speedup_{m}" in timing}
+    timing["interpretation"] = (speedup_sentences(sp, workers, timing["machine_load"]["loaded"])
+                                + ([faster_sentence({m: wall[m] for m in modes})] if len(modes) > 1 else []))
+    return results, timing, identical
+
+
+def _metrics(percentiles, link, dyn, xcheck, hasser):
+    """The study's metrics from the sweep's results and the cross-checks (the timings are added by main)."""
+    subj = population.subject_cases(dyn)
+    dist, _ = population.noload_distribution(dyn)
+    rows = xcheck["cases"]
+    return {
+        "swept": {"percentiles": list(percentiles), "sexes": [s for s, _ in SEXES],
+                  "subjects_per_sex": {name: len({m["subject"] for m in subj if m["sex"] == sex})
+                                       for sex, name in SEXES},
+                  "linkage_hands": len(link) - 1, "noload_cases": len(dyn),
+                  "fmu": f"FMI {FMI_VERSION} {INTERFACE}", "samples_per_cycle": SAMPLES},
+        "linkage": {"cases": [c["metrics"] for c in link],
+                    "scaling_law": population.scaling_law_deviation(link[1:], link[0])},
+        "noload": {"cases": dyn, "distribution": dist,
+                   "closest_to_limits": {rd: population.closest_to_limits(dyn, rd) for rd in READINGS},
+                   "size_effect_P_lo_to_P_hi_pct": population.size_effect(dyn, percentiles, READING_DYN),
+                   "hasser_limit_N_mm": hasser,
+                   "reading_torques_powers": READING_DYN, "reading_speeds": READING_SPEED},
+        "fmu_vs_casadi": {"cases": rows, "linkage": xcheck["linkage"],
+                          "max_rel_deviation_series": max(x["max_rel_deviation_series"] for x in rows),
+                          "max_rel_deviation_numbers": max(x["max_rel_deviation_numbers"] for x in rows),
+                          "sweep_numbers_max_rel_deviation": xcheck["sweep_numbers_max_rel_deviation"]},
+    }
+
+
+def _write_files(out, link, dyn, xcheck_rows):
+    """The CSV files: per hand, the tip speeds, every no-load case, the distribution, the cross-check."""
+    link_rows = [c["metrics"] for c in link]
+    write_rows(out / "linkage_hands.csv", link_rows, list(link_rows[0]))
+    cols = {"time_s": link[0]["series"]["time"]}
+    for c in link:
+        cols[f"V3_{c['metrics']['key']}_mm_s"] = 1e3 * c["series"]["V3"]
+    write_csv(out / "linkage_tip_speed.csv", cols, fmt="%.12g")
+    flat = [population.flat_noload_row(m) for m in dyn]
+    write_rows(out / "noload_cases.csv", flat, list(flat[0]))
+    _, dist_rows = population.noload_distribution(dyn)
+    write_rows(out / "noload_distribution.csv", dist_rows, list(dist_rows[0]))
+    write_rows(out / "fmu_vs_casadi.csv", xcheck_rows, list(xcheck_rows[0]))
+
+
+# ------------------------------------------------------------------------------ figures
+def _pyplot():
+    # deferred: matplotlib is a heavy import, needed only when the figures are drawn
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _colour(cmap, percentile):
+    """The colour of a percentile (mid-scale for one off the standard grid)."""
+    return cmap(PERCENTILES.index(percentile) / (len(PERCENTILES) - 1) if percentile in PERCENTILES else 0.5)
+
+
+def _figures(out, link, ref_link, dyn_cases, hasser, percentiles):
+    subj = population.subject_cases(dyn_cases)
+    _figure_linkage(out, link, ref_link)
+    _figure_peak_torque(out, subj, hasser, percentiles)
+    _figure_boxplots(out, subj)
+
+
+def _figure_linkage(out, link, ref_link):
+    """Tip speed of every hand and the design run; the tip paths."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    cmap = plt.get_cmap("viridis")
+    for c in link:
+        m = c["metrics"]
+        col = _colour(cmap, m["percentile"])
+        ls = "-" if m["sex"] == "M" else "--"
+        axes[0].plot(c["series"]["time"], 1e3 * c["series"]["V3"], ls, color=col,
+                     label=f"{m['sex']} P{m['percentile']} (s = {m['scale']:.4f})")
+        axes[1].plot(1e3 * c["series"]["X3"], 1e3 * c["series"]["Y3"], ls, color=col)
+    axes[0].plot(ref_link["series"]["time"], 1e3 * ref_link["series"]["V3"], "k:", label="design, 80 mm")
+    axes[1].plot(1e3 * ref_link["series"]["X3"], 1e3 * ref_link["series"]["Y3"], "k:")
+    axes[0].set_xlabel("time (s)")
+    axes[0].set_ylabel("tip speed V3 (mm/s)")
+    axes[0].set_title("linkage tip speed, DIN 33402-2 hands (solid men, dashed women)")
+    axes[0].legend(fontsize=6, ncol=2)
+    axes[1].set_xlabel("X3 (mm)")
+    axes[1].set_ylabel("Y3 (mm)")
+    axes[1].set_aspect("equal")
+    axes[1].set_title("tip paths (A at the origin)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "fig_linkage_tip_speed.png", dpi=120)
+    plt.close(fig)
+
+
+def _figure_peak_torque(out, subj, hasser, percentiles):
+    """Peak torque (% of Hasser's limit) against the subject's cycles, per joint."""
+    plt = _pyplot()
+    cmap = plt.get_cmap("viridis")
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), sharey=False)
+    for ax, j in zip(axes, JOINTS):
+        for sex, mk in (("M", "o"), ("F", "s")):
+            for p in percentiles:
+                pts = [c for c in subj if c["sex"] == sex and c["percentile"] == p]
+                if not pts:
+                    continue
+                ax.scatter([c["cycles"] + (0.15 if sex == "F" else -0.15) for c in pts],
+                           [c[READING_DYN][f"peak_tau_{j}_pct_hasser"] for c in pts], marker=mk, s=18,
+                           color=_colour(cmap, p), label=f"{sex} P{p}", alpha=0.8)
+        ax.set_xlabel("cycles in 10 s (subject's N, Table 9)")
+        ax.set_ylabel(f"peak |C_m| {j.upper()} (% of Hasser's {hasser[j]:g} N mm)")
+        ax.set_title(f"{j.upper()}, reading {READING_DYN}")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    fig.savefig(out / "fig_peak_torque_vs_cycles.png", dpi=120)
+    plt.close(fig)
+
+
+def _figure_boxplots(out, subj):
+    """Box plots per joint and sex: peak torque, max and mean joint power."""
+    plt = _pyplot()
+    groups = [("peak_tau_{j}_pct_hasser", "peak |C_m| (% of Hasser's limit)"),
+              ("max_P_{j}_W", "max joint power max_t P_j (W)"),
+              ("mean_P_{j}_W", "mean joint power (W)")]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.4))
+    for ax, (pat, lab) in zip(axes, groups):
+        data, labels = [], []
+        for j in JOINTS:
+            for sex, _ in SEXES:
+                data.append([c[READING_DYN][pat.format(j=j)] for c in subj if c["sex"] == sex])
+                labels.append(f"{j.upper()}\n{sex}")
+        bp = ax.boxplot(data, patch_artist=True)
+        ax.set_xticks(range(1, len(labels) + 1), labels)
+        for i, b in enumerate(bp["boxes"]):
+            b.set_facecolor("C0" if i % 2 == 0 else "C3")
+            b.set_alpha(0.5)
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+    axes[1].set_title(f"no-load test across the population (reading {READING_DYN}; sizes P5-P95 x Table 9 subjects)")
+    fig.tight_layout()
+    fig.savefig(out / "fig_population_boxplots.png", dpi=120)
+    plt.close(fig)
+
+
 # ------------------------------------------------------------------------------- report
 def _report(m, pub):
-    sw, lk, nl, t = m["swept"], m["linkage"], m["noload"], m["timing"]
+    return "\n".join(_report_intro(m) + _report_linkage(m) + _report_distribution(m)
+                     + _report_noload_findings(m, pub) + _report_crosscheck(m) + _report_runtime(m)
+                     + _report_files(m))
+
+
+def _report_intro(m):
+    """The title and what was swept."""
+    sw, nl = m["swept"], m["noload"]
     pcts = sw["percentiles"]
-    law = lk["scaling_law"]
     L = ["# Study population_sweep", "",
          "The prosthetic linkage of Soriano-Heras et al. (2024) and the no-load test of Chen Chen et al. "
          "(2013) over a population of hands: men and women at the DIN 33402-2 percentiles "
@@ -440,8 +321,14 @@ def _report(m, pub):
          "over the population, not a random sample of it, so sd/min/max describe the grid (the spread is "
          "dominated by the subjects' N, see below).", ""]
 
-    # linkage
-    L += ["## 1. Prosthetic linkage across the population", "",
+    return L
+
+
+def _report_linkage(m):
+    """Section 1: the linkage table and the scaling-law check."""
+    lk = m["linkage"]
+    law = lk["scaling_law"]
+    L = ["## 1. Prosthetic linkage across the population", "",
           "| hand | middle finger (mm) | scale | tip speed start (mm/s) | end (mm/s) | drop (%) | tip path (mm) | "
           "peak tip acceleration (mm/s2) |", "|---|---|---|---|---|---|---|---|"]
     for c in lk["cases"]:
@@ -463,9 +350,15 @@ def _report(m, pub):
                                - min(c["tip_speed_drop_pct"] for c in lk["cases"]) < 1e-6 else "not constant (!)")
           + " (paper: 16.4 %, 40.23 -> 33.63 mm/s for the design hand).", ""]
 
-    # no-load
+    return L
+
+
+def _report_distribution(m):
+    """Section 2, first part: the distribution tables per sex."""
+    nl = m["noload"]
+    pcts = m["swept"]["percentiles"]
     rd, rb = nl["reading_torques_powers"], nl["reading_speeds"]
-    L += ["## 2. No-load test across the population", "",
+    L = ["## 2. No-load test across the population", "",
           f"Per sex over the {len(pcts)} sizes x the subjects' N (reading {rd} unless stated; "
           "mean / sd / min / max):", ""]
     labels = {**{f"peak_tau_{j}_N_mm": f"peak abs(C_m) {j.upper()} (N mm)" for j in JOINTS},
@@ -487,7 +380,15 @@ def _report(m, pub):
                           f"{s[f'peak_tau_{j}_N_mm']['max']:.0f})" for j in JOINTS)
               + " N mm, mean power " + f"{s['mean_power_W']['mean']:.3f} ({s['mean_power_W']['min']:.3f}-"
               f"{s['mean_power_W']['max']:.3f}) W.", ""]
-    L += ["**Closest to the limits.**"]
+    return L
+
+
+def _report_noload_findings(m, pub):
+    """Section 2, second part: closest to the limits, size against speed, the reference hand."""
+    nl = m["noload"]
+    pcts = m["swept"]["percentiles"]
+    rd = nl["reading_torques_powers"]
+    L = ["**Closest to the limits.**"]
     for r, c in nl["closest_to_limits"].items():
         L.append(f"- reading {r}: {'man' if c['sex'] == 'M' else 'woman'} P{c['percentile']:g} with subject "
                  f"{c['subject']}'s N = {c['cycles']:g}: {c['joint'].upper()} peak {c['peak_tau_N_mm']:.1f} N mm = "
@@ -517,9 +418,13 @@ def _report(m, pub):
               + ", ".join(f"{a[f'peak_tau_{j}_N_mm']:.2f}" for j in JOINTS)
               + " N mm: the finger_dynamics study's numbers.", ""]
 
-    # cross-check
+    return L
+
+
+def _report_crosscheck(m):
+    """Section 3: FMU against CasADi."""
     x = m["fmu_vs_casadi"]
-    L += ["## 3. FMU against CasADi", "",
+    L = ["## 3. FMU against CasADi", "",
           "For a few hands both readings were evaluated with `noload.inverse_dynamics_along_law` (the CasADi "
           "model) and with the FingerInverseDynamics FMUs (FMI 3 and FMI 2 CS, the CS rows aligned as in the "
           "finger_dynamics study). Deviation of the series: max over the 15 outputs of "
@@ -541,8 +446,13 @@ def _report(m, pub):
                           f"CasADi tip speed {c['tip_speed_start_mm_s_casadi']:.3f} -> "
                           f"{c['tip_speed_end_mm_s_casadi']:.3f} mm/s" for c in x["linkage"]) + ".", ""]
 
-    # runtime
-    L += ["## Runtime and parallel speed-up", "",
+    return L
+
+
+def _report_runtime(m):
+    """Runtime and parallel speed-up."""
+    t = m["timing"]
+    L = ["## Runtime and parallel speed-up", "",
           f"{t['tasks']} tasks ({t['fmu_runs_per_sweep']} FMU runs: one linkage run per hand, two inverse-dynamics "
           f"runs per no-load case), run by `fingersim.sweep.run_sweep` serially in this process and on a "
           f"dask.distributed LocalCluster of {t['workers']} single-threaded worker processes, on a machine with "
@@ -581,7 +491,12 @@ def _report(m, pub):
                   f"{sf['per_task_s'] / df['per_task_s']:.2f}x. {b['machine_load']['sentence']}"]
     L += ["", "What this run measured (the sentences are generated from its timings): "
           + t["machine_load"]["sentence"] + " " + " ".join(t["interpretation"])]
-    L += ["", "All schedulers gave bit-identical results: " + ", ".join(f"{k} = serial: {v}" for k, v in
+    return L
+
+
+def _report_files(m):
+    """The schedulers' agreement, the runtime, the figures and the data files."""
+    L = ["", "All schedulers gave bit-identical results: " + ", ".join(f"{k} = serial: {v}" for k, v in
                                                                         m["schedulers_identical"].items()) + ".",
           "", f"Total runtime of the study: {m['runtime_s']:.1f} s.", "",
           "## Figures", "",
@@ -593,5 +508,4 @@ def _report(m, pub):
           "(every case, both readings), `noload_distribution.csv`, `fmu_vs_casadi.csv`, `metrics.json`; "
           "`sweep_<scheduler>/linkage/` and `sweep_<scheduler>/noload/`: each sweep's folder (`results.csv` with "
           "one row per task, `series/` with the linkage runs, `sweep.json`).", ""]
-    return "\n".join(L)
-
+    return L

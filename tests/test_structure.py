@@ -286,7 +286,7 @@ def _not_yet_thin(name):
     # ---
     # group b
     _not_yet_thin("exoskeleton_velocity_control"),
-    _not_yet_thin("population_sweep"),
+    "population_sweep",
     _not_yet_thin("prosthetic_velocity_control"),
 ])
 def test_studies_are_thin(study):

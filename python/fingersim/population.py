@@ -36,11 +36,17 @@ from .data import read_table
 from .fmurun import fmu_path, run_fmu
 from .models import linkage
 from .models.finger_dynamics import JOINTS, default_parameters
+from .simulate import simulate
+from .sweep import META_COLUMNS
 from .timing import load_average, machine_load
 
-__all__ = ["PERCENTILES", "SEXES", "SAMPLES", "LINK_STEP", "LINK_OUTPUTS", "INV_OUTPUTS", "READINGS",
+__all__ = ["PERCENTILES", "SEXES", "SAMPLES", "LINK_STEP", "LINK_OUTPUTS", "LENGTH_OUTPUTS", "INV_OUTPUTS",
+           "READINGS", "DIST_KEYS",
            "linkage_tasks", "noload_tasks", "linkage_task", "noload_task", "inverse_dynamics_fmu",
-           "noload_numbers", "hand_parameters", "run_population_sweep", "task_cpu_comparison", "sweep_benchmark"]
+           "noload_numbers", "hand_parameters", "run_population_sweep", "task_cpu_comparison", "sweep_benchmark",
+           "linkage_results", "noload_results", "sweeps_identical", "summary_statistics", "scaling_law_deviation",
+           "flat_noload_row", "subject_cases", "noload_distribution", "closest_to_limits", "size_effect",
+           "crosscheck_tasks", "fmu_vs_casadi", "linkage_vs_casadi"]
 
 PERCENTILES = (5, 25, 50, 75, 95)
 SEXES = (("M", "men"), ("F", "women"))
@@ -52,8 +58,16 @@ LINK_STEP = 1e-3
 READINGS = ("A", "B")
 LINK_OUTPUTS = ("alpha", "X1", "Y1", "X2", "Y2", "X3", "Y3", "Vx1", "Vy1", "Vx2", "Vy2", "Vx3", "Vy3",
                 "Ax1", "Ay1", "Ax2", "Ay2", "Ax3", "Ay3", "V3", "A3", "J3x", "J3y")
+#: every linkage output but the crank angle scales with the size of the hand
+LENGTH_OUTPUTS = LINK_OUTPUTS[1:]
 PARTS = ("tau", "tau_k", "tau_c", "tau_d", "P")
 INV_OUTPUTS = tuple(f"{p}_{j}" for p in PARTS for j in JOINTS)
+#: the per-case scalar results of the no-load test that the distribution tables summarise
+DIST_KEYS = ([f"peak_tau_{j}_N_mm" for j in JOINTS] + [f"peak_tau_{j}_pct_hasser" for j in JOINTS]
+             + [f"mean_P_{j}_W" for j in JOINTS] + ["mean_power_W"] + [f"max_P_{j}_W" for j in JOINTS]
+             + [f"omega_max_{j}_rad_s" for j in JOINTS])
+#: the subjects of the no-load tasks that are not Table 9 subjects (a size at the mean N, the reference hand)
+NOT_SUBJECTS = ("mean", "Table 11")
 
 
 # ------------------------------------------------------------------------------ tasks
@@ -425,3 +439,363 @@ def sweep_benchmark(fmu_dir="fmu", workers=2, sizes=(8, 16, 32, 64, None), fmi_v
             "cores_used": busy,
             "workers": workers, "cpu_count": os.cpu_count(),
             "machine_load": machine_load(load_before, load_after, os.cpu_count())}
+
+
+# ------------------------------------------------------------------------------ results
+def linkage_results(result: sweep.SweepResult) -> list[dict]:
+    """The rows of a linkage sweep with their series, as ``{"metrics", "series"}`` per hand.
+
+    Parameters
+    ----------
+    result : fingersim.sweep.SweepResult
+        What :func:`run_population_sweep` returns under ``"linkage"``.
+
+    Returns
+    -------
+    list of dict
+        ``metrics``: ``key``, ``sex``, ``percentile``, ``scale`` and the
+        numbers of :func:`linkage_task` (no sweep meta columns); ``series``:
+        the outputs of the run by name (read back from the sweep's folder).
+    """
+    out = []
+    for i, row in enumerate(result.rows):
+        m = {"key": row["id"], "sex": row["sex"], "percentile": row["percentile"], "scale": row["scale"]}
+        m.update({k: v for k, v in row.items() if k not in m and k not in ("id", "task", *META_COLUMNS)})
+        s = result.series(i)
+        out.append({"metrics": m, "series": {n: s[n] for n in s.dtype.names}})
+    return out
+
+
+def noload_results(result: sweep.SweepResult) -> list[dict]:
+    """The rows of a no-load sweep, the numbers of each reading grouped.
+
+    Parameters
+    ----------
+    result : fingersim.sweep.SweepResult
+        What :func:`run_population_sweep` returns under ``"noload"``.
+
+    Returns
+    -------
+    list of dict
+        ``key``, ``sex``, ``percentile``, ``subject``, ``cycles``,
+        ``L_total_mm`` and, per reading R of :data:`READINGS`, ``R``: the
+        numbers of :func:`noload_task` without their ``_R`` suffix.
+    """
+    out = []
+    for row in result.rows:
+        m = {"key": row["id"], "sex": row["sex"], "percentile": row["percentile"], "subject": row["subject"],
+             "cycles": row["cycles"], "L_total_mm": row["L_total_mm"]}
+        for rd in READINGS:
+            m[rd] = {k[:-len(rd) - 1]: v for k, v in row.items() if k.endswith("_" + rd)}
+        out.append(m)
+    return out
+
+
+def sweeps_identical(a: dict, b: dict) -> bool:
+    """Whether two runs of :func:`run_population_sweep` gave bitwise the same numbers, series included.
+
+    Parameters
+    ----------
+    a, b : dict
+        ``{"linkage": SweepResult, "noload": SweepResult}`` each.
+
+    Returns
+    -------
+    bool
+        The rows without their meta columns (CPU and wall time, worker) and
+        every linkage series are equal.
+    """
+    def strip(rows):
+        return [{k: v for k, v in r.items() if k not in META_COLUMNS} for r in rows]
+    for name in a:
+        if strip(a[name].rows) != strip(b[name].rows):
+            return False
+    for i in range(len(a["linkage"].ids)):
+        x, y = a["linkage"].series(i), b["linkage"].series(i)
+        if x.dtype != y.dtype or any(not np.array_equal(x[n], y[n]) for n in x.dtype.names):
+            return False
+    return True
+
+
+def summary_statistics(values) -> dict:
+    """Count, mean, sample standard deviation, minimum and maximum of some numbers.
+
+    Parameters
+    ----------
+    values : array_like
+        At least one number.
+
+    Returns
+    -------
+    dict
+        ``n``, ``mean``, ``sd`` (ddof 1; 0 for a single value), ``min``, ``max``.
+    """
+    v = np.asarray(values, dtype=float)
+    return {"n": int(v.size), "mean": float(v.mean()), "sd": float(v.std(ddof=1)) if v.size > 1 else 0.0,
+            "min": float(v.min()), "max": float(v.max())}
+
+
+def scaling_law_deviation(hands: list[dict], reference: dict) -> dict:
+    """How far scaled linkage runs are from the geometric scaling law ``y(s) = s y(1)``.
+
+    With every length times s and the same crank law, each length-carrying
+    output (:data:`LENGTH_OUTPUTS`) must be s times the design run's and the
+    crank angle identical.
+
+    Parameters
+    ----------
+    hands : list of dict
+        Runs as :func:`linkage_results` gives them (``metrics["scale"]``,
+        ``series``).
+    reference : dict
+        The design run (scale 1), the same layout.
+
+    Returns
+    -------
+    dict
+        ``max_rel_deviation`` (max over hands and outputs of
+        ``max_t |y(s) - s y(1)| / max_t |s y(1)|``), ``worst_hand``,
+        ``worst_output``, ``alpha_max_abs_deviation_rad`` and ``per_hand``.
+    """
+    per_hand, worst = {}, (0.0, None, None)
+    for c in hands:
+        s = c["metrics"]["scale"]
+        devs = {}
+        for k in LENGTH_OUTPUTS:
+            law = s * reference["series"][k]
+            devs[k] = float(np.max(np.abs(c["series"][k] - law)) / np.max(np.abs(law)))
+        devs["alpha"] = float(np.max(np.abs(c["series"]["alpha"] - reference["series"]["alpha"])))
+        k = max(LENGTH_OUTPUTS, key=devs.get)
+        per_hand[c["metrics"]["key"]] = {"max_rel_deviation": devs[k], "worst_output": k,
+                                         "alpha_max_abs_deviation_rad": devs["alpha"]}
+        if devs[k] >= worst[0]:
+            worst = (devs[k], c["metrics"]["key"], k)
+    return {"max_rel_deviation": worst[0], "worst_hand": worst[1], "worst_output": worst[2],
+            "alpha_max_abs_deviation_rad": max(v["alpha_max_abs_deviation_rad"] for v in per_hand.values()),
+            "per_hand": per_hand}
+
+
+def flat_noload_row(case: dict) -> dict:
+    """One no-load case of :func:`noload_results` as a flat row (the readings' numbers suffixed ``_R``).
+
+    Parameters
+    ----------
+    case : dict
+
+    Returns
+    -------
+    dict
+    """
+    row = {k: case[k] for k in ("key", "sex", "percentile", "subject", "cycles", "L_total_mm")}
+    for rd in READINGS:
+        for k, v in case[rd].items():
+            row[f"{k}_{rd}"] = v
+    return row
+
+
+def subject_cases(cases: list) -> list:
+    """The no-load cases (or tasks) of Table 9 subjects (not a size at the mean N, not the reference hand).
+
+    Parameters
+    ----------
+    cases : list of dict
+        With a ``subject`` each.
+
+    Returns
+    -------
+    list of dict
+    """
+    return [c for c in cases if c["subject"] not in NOT_SUBJECTS]
+
+
+def noload_distribution(cases: list[dict], keys=DIST_KEYS) -> tuple[dict, list[dict]]:
+    """The distribution of the no-load numbers over the Table 9 subjects of each sex, per reading.
+
+    Parameters
+    ----------
+    cases : list of dict
+        As :func:`noload_results` gives them.
+    keys : sequence of str
+        The numbers to summarise (default :data:`DIST_KEYS`).
+
+    Returns
+    -------
+    dist : dict
+        ``{"men"|"women": {reading: {key: summary_statistics(...)}}}`` (a sex
+        without subjects is left out).
+    rows : list of dict
+        The same as table rows: ``sex``, ``reading``, ``quantity`` and the statistics.
+    """
+    subj = subject_cases(cases)
+    dist, rows = {}, []
+    for sex, name in SEXES:
+        grp = [m for m in subj if m["sex"] == sex]
+        if not grp:
+            continue
+        dist[name] = {}
+        for rd in READINGS:
+            dist[name][rd] = {q: summary_statistics([m[rd][q] for m in grp]) for q in keys}
+            for q in keys:
+                rows.append({"sex": name, "reading": rd, "quantity": q, **dist[name][rd][q]})
+    return dist, rows
+
+
+def closest_to_limits(cases: list[dict], reading: str) -> dict:
+    """The subject case and joint whose peak torque comes closest to Hasser's limit.
+
+    Parameters
+    ----------
+    cases : list of dict
+        As :func:`noload_results` gives them (only the Table 9 subjects count).
+    reading : {'A', 'B'}
+
+    Returns
+    -------
+    dict
+        ``key``, ``sex``, ``percentile``, ``subject``, ``cycles``, ``joint``,
+        ``peak_tau_N_mm`` and ``pct_of_limit``.
+    """
+    subj = subject_cases(cases)
+    best = max(subj, key=lambda m: max(m[reading][f"peak_tau_{j}_pct_hasser"] for j in JOINTS))
+    j = max(JOINTS, key=lambda j: best[reading][f"peak_tau_{j}_pct_hasser"])
+    return {"key": best["key"], "sex": best["sex"], "percentile": best["percentile"],
+            "subject": best["subject"], "cycles": best["cycles"], "joint": j,
+            "peak_tau_N_mm": best[reading][f"peak_tau_{j}_N_mm"],
+            "pct_of_limit": best[reading][f"peak_tau_{j}_pct_hasser"]}
+
+
+def size_effect(cases: list[dict], percentiles, reading: str = READINGS[0]) -> dict:
+    """Relative change (%) of the no-load numbers from the smallest to the largest size at the mean N.
+
+    Parameters
+    ----------
+    cases : list of dict
+        As :func:`noload_results` gives them (the ``<sex>_P<p>_mean`` cases are used).
+    percentiles : sequence of float
+        The swept percentiles (first: smallest, last: largest).
+    reading : {'A', 'B'}
+
+    Returns
+    -------
+    dict
+        ``{"men"|"women": {key: percent}}`` over :data:`DIST_KEYS` but the
+        speeds, for each sex with two distinct extreme sizes.
+    """
+    out = {}
+    for sex, name in SEXES:
+        lo = next((m for m in cases if m["key"] == f"{sex}_P{percentiles[0]}_mean"), None)
+        hi = next((m for m in cases if m["key"] == f"{sex}_P{percentiles[-1]}_mean"), None)
+        if lo and hi and lo is not hi:
+            out[name] = {q: 100.0 * (hi[reading][q] - lo[reading][q]) / lo[reading][q]
+                         for q in DIST_KEYS if not q.startswith("omega")}
+    return out
+
+
+# ------------------------------------------------------------------------------ cross-checks
+def crosscheck_tasks(tasks: list[dict], percentiles) -> list[dict]:
+    """A few no-load tasks to evaluate with both the FMU and CasADi.
+
+    The Table 11 hand, the middle size's man, the smallest size's woman and
+    the largest size's man at the mean N, then the fastest and the slowest
+    subject.
+
+    Parameters
+    ----------
+    tasks : list of dict
+        As :func:`noload_tasks` gives them.
+    percentiles : sequence of float
+        The swept percentiles.
+
+    Returns
+    -------
+    list of dict
+        The chosen tasks (each once).
+    """
+    pick = []
+    for want in ("Table11_mean_men",
+                 f"M_P{percentiles[len(percentiles) // 2]}_mean",
+                 f"F_P{percentiles[0]}_mean", f"M_P{percentiles[-1]}_mean"):
+        pick += [s for s in tasks if s["id"] == want and s not in pick]
+    subj_specs = subject_cases(tasks)
+    if subj_specs:   # the fastest and the slowest subject
+        pick.append(max(subj_specs, key=lambda s: (s["cycles"], s["percentile"])))
+        pick.append(min(subj_specs, key=lambda s: (s["cycles"], -s["percentile"])))
+    return pick
+
+
+def fmu_vs_casadi(tasks: list[dict], fmus: dict, sweep_cases: list[dict], hasser: dict | None = None) -> dict:
+    """FingerInverseDynamics FMUs against :func:`fingersim.noload.inverse_dynamics_along_law` (CasADi).
+
+    Parameters
+    ----------
+    tasks : list of dict
+        No-load tasks (e.g. :func:`crosscheck_tasks`), both readings each.
+    fmus : dict
+        Label -> Co-Simulation FMU path (e.g. ``{"FMI3 CS": ..., "FMI2 CS": ...}``).
+    sweep_cases : list of dict
+        The sweep's own results (:func:`noload_results`) for these tasks.
+    hasser : dict, optional
+        Hasser's limits per joint (N mm; default the paper's).
+
+    Returns
+    -------
+    dict
+        ``cases`` (per task, reading and FMU: ``max_rel_deviation_series``,
+        the max over :data:`INV_OUTPUTS` of ``max_t |y_FMU - y_CasADi| /
+        max_t |y_CasADi|``; ``max_rel_deviation_numbers`` of
+        :func:`noload_numbers`; both mean powers) and
+        ``sweep_numbers_max_rel_deviation`` (the sweep's numbers against CasADi).
+    """
+    hasser = hasser or _hasser()
+    rows = []
+    by_key = {c["key"]: c for c in sweep_cases}
+    sweep_dev = 0.0
+    for spec in tasks:
+        k, n, prm = spec["id"], spec["cycles"], hand_parameters(spec)
+        for rd in READINGS:
+            cas = noload.inverse_dynamics_along_law(n, rd, prm, SAMPLES)
+            cn = noload_numbers(cas, hasser)
+            for label, f in fmus.items():
+                fr = inverse_dynamics_fmu(f, prm, n, rd)
+                dev = max(float(np.max(np.abs(fr[o] - cas[o])) / np.max(np.abs(cas[o]))) for o in INV_OUTPUTS)
+                fn = noload_numbers(fr, hasser)
+                ndev = max(abs(fn[q] - cn[q]) / abs(cn[q]) for q in cn)
+                rows.append({"key": k, "reading": rd, "fmu": label, "max_rel_deviation_series": dev,
+                             "max_rel_deviation_numbers": float(ndev),
+                             "mean_power_W_fmu": fn["mean_power_W"], "mean_power_W_casadi": cn["mean_power_W"]})
+            sweep_dev = max(sweep_dev, max(abs(by_key[k][rd][q] - cn[q]) / abs(cn[q]) for q in cn))
+    return {"cases": rows, "sweep_numbers_max_rel_deviation": sweep_dev}
+
+
+def linkage_vs_casadi(hands: list[dict], percentile) -> list[dict]:
+    """Linkage FMU runs against the CasADi model (:func:`fingersim.simulate`, CVODES and Newton).
+
+    Parameters
+    ----------
+    hands : list of dict
+        Runs as :func:`linkage_results` gives them (1 ms series of the crank run).
+    percentile : float
+        Only the hands of this percentile are simulated again.
+
+    Returns
+    -------
+    list of dict
+        ``key``, ``scale``, ``max_rel_deviation`` (max over
+        :data:`LENGTH_OUTPUTS` of ``max_t |y_FMU - y_CasADi| / max_t
+        |y_CasADi|``), ``worst_output`` and CasADi's tip speed at start and end (mm/s).
+    """
+    grid = np.round(np.arange(0.0, linkage.DURATION + LINK_STEP / 2, LINK_STEP), 12)
+    out = []
+    for c in hands:
+        mc = c["metrics"]
+        if mc["percentile"] != percentile:
+            continue
+        cas = simulate(linkage.build(scale=mc["scale"]), grid)
+        if len(cas) != len(c["series"]["time"]) or np.max(np.abs(cas["time"] - c["series"]["time"])) > 1e-9:
+            raise RuntimeError("linkage FMU and CasADi grids differ")
+        dev = {k: float(np.max(np.abs(c["series"][k] - cas[k])) / np.max(np.abs(cas[k]))) for k in LENGTH_OUTPUTS}
+        k = max(dev, key=dev.get)
+        out.append({"key": mc["key"], "scale": mc["scale"], "max_rel_deviation": dev[k], "worst_output": k,
+                    "tip_speed_start_mm_s_casadi": 1e3 * float(cas["V3"][0]),
+                    "tip_speed_end_mm_s_casadi": 1e3 * float(cas["V3"][-1])})
+    return out
