@@ -278,7 +278,7 @@ def _not_yet_thin(name):
 @pytest.mark.parametrize("study", [
     # group a
     _not_yet_thin("finger_dynamics"),
-    _not_yet_thin("hand_kinematics"),
+    "hand_kinematics",
     "linkage_kinematics",
     # ---
     "fmu_benchmark",

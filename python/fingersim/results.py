@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -31,9 +32,23 @@ def write_csv(path, columns, names=None, fmt="%.17g"):
     np.savetxt(os.fspath(path), data, delimiter=",", header=",".join(names), comments="", fmt=fmt)
 
 
-def write_rows(path, rows, keys):
-    """Write rows (dicts of numbers and strings) as CSV; floats with 10 significant digits."""
+def write_rows(path: str | os.PathLike, rows: Iterable[Mapping], keys: Sequence[str],
+               float_format: str = ".10g") -> None:
+    """Write rows (dicts of numbers and strings) as CSV with a header line.
+
+    Parameters
+    ----------
+    path : str or path-like
+    rows : iterable of dict
+        One dict a row; every key of ``keys`` must be in it.
+    keys : sequence of str
+        The columns, in order (the header line).
+    float_format : str
+        Format specification of the floats (default: 10 significant digits);
+        everything else is written with ``str``.
+    """
     with open(os.fspath(path), "w") as fh:
         fh.write(",".join(keys) + "\n")
         for r in rows:
-            fh.write(",".join(f"{r[k]:.10g}" if isinstance(r[k], float) else str(r[k]) for k in keys) + "\n")
+            fh.write(",".join(format(r[k], float_format) if isinstance(r[k], float) else str(r[k]) for k in keys)
+                     + "\n")
