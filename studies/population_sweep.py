@@ -329,8 +329,8 @@ def _report_linkage(m):
     lk = m["linkage"]
     law = lk["scaling_law"]
     L = ["## 1. Prosthetic linkage across the population", "",
-          "| hand | middle finger (mm) | scale | tip speed start (mm/s) | end (mm/s) | drop (%) | tip path (mm) | "
-          "peak tip acceleration (mm/s2) |", "|---|---|---|---|---|---|---|---|"]
+         "| hand | middle finger (mm) | scale | tip speed start (mm/s) | end (mm/s) | drop (%) | tip path (mm) | "
+         "peak tip acceleration (mm/s2) |", "|---|---|---|---|---|---|---|---|"]
     for c in lk["cases"]:
         name = "design (80 mm)" if c["key"] == "design" else f"{'man' if c['sex'] == 'M' else 'woman'} P{c['percentile']:g}"
         L.append(f"| {name} | {c['middle_finger_mm']:.2f} | {c['scale']:.5f} | {c['tip_speed_start_mm_s']:.3f} | "
@@ -359,8 +359,8 @@ def _report_distribution(m):
     pcts = m["swept"]["percentiles"]
     rd, rb = nl["reading_torques_powers"], nl["reading_speeds"]
     L = ["## 2. No-load test across the population", "",
-          f"Per sex over the {len(pcts)} sizes x the subjects' N (reading {rd} unless stated; "
-          "mean / sd / min / max):", ""]
+         f"Per sex over the {len(pcts)} sizes x the subjects' N (reading {rd} unless stated; "
+         "mean / sd / min / max):", ""]
     labels = {**{f"peak_tau_{j}_N_mm": f"peak abs(C_m) {j.upper()} (N mm)" for j in JOINTS},
               **{f"peak_tau_{j}_pct_hasser": f"peak abs(C_m) {j.upper()} (% of Hasser)" for j in JOINTS},
               **{f"mean_P_{j}_W": f"mean P {j.upper()} (W)" for j in JOINTS},
@@ -425,12 +425,12 @@ def _report_crosscheck(m):
     """Section 3: FMU against CasADi."""
     x = m["fmu_vs_casadi"]
     L = ["## 3. FMU against CasADi", "",
-          "For a few hands both readings were evaluated with `noload.inverse_dynamics_along_law` (the CasADi "
-          "model) and with the FingerInverseDynamics FMUs (FMI 3 and FMI 2 CS, the CS rows aligned as in the "
-          "finger_dynamics study). Deviation of the series: max over the 15 outputs of "
-          "max_t |y_FMU - y_CasADi| / max_t |y_CasADi|; of the numbers: max relative difference of the scalar "
-          "results above.", "",
-          "| case | reading | FMU | series | numbers |", "|---|---|---|---|---|"]
+         "For a few hands both readings were evaluated with `noload.inverse_dynamics_along_law` (the CasADi "
+         "model) and with the FingerInverseDynamics FMUs (FMI 3 and FMI 2 CS, the CS rows aligned as in the "
+         "finger_dynamics study). Deviation of the series: max over the 15 outputs of "
+         "max_t |y_FMU - y_CasADi| / max_t |y_CasADi|; of the numbers: max relative difference of the scalar "
+         "results above.", "",
+         "| case | reading | FMU | series | numbers |", "|---|---|---|---|---|"]
     for c in x["cases"]:
         L.append(f"| {c['key']} | {c['reading']} | {c['fmu']} | {c['max_rel_deviation_series']:.2e} | "
                  f"{c['max_rel_deviation_numbers']:.2e} |")
@@ -453,13 +453,13 @@ def _report_runtime(m):
     """Runtime and parallel speed-up."""
     t = m["timing"]
     L = ["## Runtime and parallel speed-up", "",
-          f"{t['tasks']} tasks ({t['fmu_runs_per_sweep']} FMU runs: one linkage run per hand, two inverse-dynamics "
-          f"runs per no-load case), run by `fingersim.sweep.run_sweep` serially in this process and on a "
-          f"dask.distributed LocalCluster of {t['workers']} single-threaded worker processes, on a machine with "
-          f"{t['cpu_count']} CPUs. The FMUs go to the workers once as bytes; every task runs them through the "
-          "fast runner (`fingersim.cosim.simulate_cs`) and its row is written to `sweep_<scheduler>/` as it "
-          "finishes. The LocalCluster time includes starting the cluster.", "",
-          "| scheduler | wall time (s) | speed-up vs serial |", "|---|---|---|"]
+         f"{t['tasks']} tasks ({t['fmu_runs_per_sweep']} FMU runs: one linkage run per hand, two inverse-dynamics "
+         f"runs per no-load case), run by `fingersim.sweep.run_sweep` serially in this process and on a "
+         f"dask.distributed LocalCluster of {t['workers']} single-threaded worker processes, on a machine with "
+         f"{t['cpu_count']} CPUs. The FMUs go to the workers once as bytes; every task runs them through the "
+         "fast runner (`fingersim.cosim.simulate_cs`) and its row is written to `sweep_<scheduler>/` as it "
+         "finishes. The LocalCluster time includes starting the cluster.", "",
+         "| scheduler | wall time (s) | speed-up vs serial |", "|---|---|---|"]
     for mode in m["schedulers"]:
         sp = t.get(f"speedup_{mode}", 1.0 if mode == "serial" else None)
         L.append(f"| {mode} | {t[mode + '_s']:.2f} | " + (f"{sp:.2f} |" if sp is not None else "- |"))
