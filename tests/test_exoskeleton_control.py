@@ -20,6 +20,7 @@ import importers as interop
 from fingersim import control as fc
 from fingersim import designs as presets
 from fingersim import noload
+from fingersim.control.metrics import tracking_errors
 from fingersim.cosim import ssp as ssp_mod
 from fingersim.runner import load_study, run_study
 
@@ -302,7 +303,7 @@ def test_study_archives_run_in_libcosim_and_fmucontainer(study, case, tmp_path):
     om_max = noload.omega_max(mod.CYCLES, mod.READING)
     rms_lim, peak_lim = CLAIMS[case]
     for run in (lc, cont):
-        stats = mod.error_stats(t, np.vstack([run[f"{mod.FINGER}.omega_{j}"] for j in JOINTS]),
-                                np.vstack([run[f"{mod.LAW}.omega_{j}"] for j in JOINTS]), om_max)
+        stats = tracking_errors(np.vstack([run[f"{mod.FINGER}.omega_{j}"] for j in JOINTS]),
+                                np.vstack([run[f"{mod.LAW}.omega_{j}"] for j in JOINTS]), om_max, JOINTS)
         for j in JOINTS:
             assert stats[j]["rms_pct"] <= rms_lim and stats[j]["peak_pct"] <= peak_lim, (case, j, stats[j])

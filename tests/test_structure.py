@@ -285,7 +285,7 @@ def _not_yet_thin(name):
     _not_yet_thin("prosthetic_grasp"),
     # ---
     # group b
-    _not_yet_thin("exoskeleton_velocity_control"),
+    "exoskeleton_velocity_control",
     "population_sweep",
     _not_yet_thin("prosthetic_velocity_control"),
 ])

@@ -7,12 +7,13 @@ import zipfile
 import xml.etree.ElementTree as ET
 from xml.sax.saxutils import quoteattr
 
+import numpy as np
 from fmpy.ssp.simulation import simulate_ssp
 from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
 
 from .base import CosimError, ExperimentError, SSPExportError, _finite, _listing, _split
 
-__all__ = ["write_ssp", "run_ssp", "bound_start_values"]
+__all__ = ["write_ssp", "run_ssp", "bound_start_values", "align_with_master", "compare_with_master"]
 
 _SSP_ANNOTATION = "org.fingersim.cosim"
 _SSP_NS = "http://fingersim.org/cosim"
@@ -282,3 +283,47 @@ def run_ssp(path, stop_time=None, step=None, start_time=None):
     params = ParameterSet(name="bindings", parameters=params) if params else None
     return simulate_ssp(path, start_time=start, stop_time=stop, step_size=h, parameter_set=params)
 
+
+def align_with_master(ssp_result: np.ndarray, master_result: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of an fmpy SSP run and of the master's run of the same system at the same times.
+
+    fmpy's row k holds the values reached at ``t_(k+1)`` and it has no row for
+    the start time (see :func:`run_ssp`), so its rows ``0..N-1`` go with the
+    master's rows ``1..N``; an extra last row of fmpy's (from its accumulated
+    time) is dropped.
+
+    Parameters
+    ----------
+    ssp_result : numpy.ndarray
+        What :func:`run_ssp` returns.
+    master_result : numpy.ndarray
+        What :meth:`System.run` returns for the same system, stop time and step.
+
+    Returns
+    -------
+    ssp_rows, master_rows : numpy.ndarray
+        The aligned rows (N each, the master's times in ``master_rows["time"]``).
+    """
+    n = len(master_result) - 1
+    return ssp_result[:n], master_result[1:n + 1]
+
+
+def compare_with_master(ssp_result: np.ndarray, master_result: np.ndarray) -> dict:
+    """Largest absolute difference of every connector between an fmpy SSP run and the master's run.
+
+    Parameters
+    ----------
+    ssp_result, master_result : numpy.ndarray
+        As for :func:`align_with_master`.
+
+    Returns
+    -------
+    dict
+        ``{"Instance.variable": max |fmpy - master|}`` over the aligned rows, for
+        every connector of fmpy's result that the master recorded (fmpy also
+        lists the bound parameters' connectors; those the master did not record
+        are left out).
+    """
+    q, r = align_with_master(ssp_result, master_result)
+    names = [nm for nm in ssp_result.dtype.names if nm != "time" and nm in master_result.dtype.names]
+    return {nm: float(np.max(np.abs(q[nm] - r[nm]))) for nm in names}
