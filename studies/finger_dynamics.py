@@ -9,9 +9,11 @@ forward check: the inverse-dynamics torques fed to the FingerDynamics FMU
 (Co-Simulation) must reproduce the motion law.
 
 All the no-load mathematics (motion law, readings, candidate definitions of
-the fractions and powers) lives in :mod:`fingersim.noload`; this script only
-runs, compares and reports. Writes ``report.md``, ``metrics.json``, CSVs and
-PNG figures to the output folder. Run with ``fingersim study finger_dynamics``.
+the fractions and powers, Table 9 statistics, the reading per number) lives
+in :mod:`fingersim.noload`, the FMU runs in :mod:`fingersim.noload_fmu`; this
+script only runs, compares and reports. Writes ``report.md``,
+``metrics.json``, CSVs and PNG figures to the output folder. Run with
+``fingersim study finger_dynamics``.
 """
 
 from __future__ import annotations
@@ -21,12 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-from fingersim import noload
-from fingersim.data import read_table
-from fingersim.fmurun import INTERFACES, captured_output, fmu_path, run_fmu
+from fingersim import noload, noload_fmu
 from fingersim.models.finger_dynamics import JOINTS
-from fingersim.results import write_csv as _write_csv
-from fingersim.results import write_rows as _write_rows
+from fingersim.results import write_csv, write_rows
 from fingersim.runner import StudyResult
 
 #: samples per cycle of the inverse dynamics (uniform, end point excluded)
@@ -42,9 +41,7 @@ DEF_MEAN_POWER = "mean_net_sum"
 DEF_MAX_POWER = "max_P"
 SEXES = (("men", noload.CYCLES_MEN), ("women", noload.CYCLES_WOMEN))
 FRACTIONS = ("f_k", "f_c", "f_d")
-PARTS = ("tau", "tau_k", "tau_c", "tau_d", "P")
-OUT_NAMES = [f"{p}_{j}" for p in PARTS for j in JOINTS]
-FORCE_INPUTS = ("F1x", "F1y", "F2x", "F2y", "F3x", "F3y")
+PARTS = noload_fmu.TORQUE_PARTS
 
 FRACTION_DEFINITIONS = {
     "peak_total": "max_t|C_x| / max_t|C_m|",
@@ -65,7 +62,69 @@ POWER_DEFINITIONS = {
 }
 
 
-# --------------------------------------------------------------------------- helpers
+def _pyplot():
+    """matplotlib.pyplot on the Agg backend."""
+    import matplotlib   # deferred: matplotlib is heavy and only the figures need it
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt   # deferred with matplotlib
+    return plt
+
+
+# ------------------------------------------------------------------ computations
+def _casadi(out):
+    """Inverse dynamics of both sexes and readings, their fraction and power candidates; the men's CSVs."""
+    res = {sex: {rd: noload.inverse_dynamics_along_law(n, rd, samples=SAMPLES) for rd in noload.READINGS}
+           for sex, n in SEXES}
+    frac = {sex: {rd: noload.fraction_candidates(res[sex][rd]) for rd in noload.READINGS} for sex, _ in SEXES}
+    powc = {sex: {rd: noload.power_candidates(res[sex][rd]) for rd in noload.READINGS} for sex, _ in SEXES}
+    for rd in noload.READINGS:
+        r = res["men"][rd]
+        write_csv(out / f"inverse_dynamics_men_reading_{rd}.csv",
+                  {"time_s": r["t"],
+                   **{f"theta_{j}_rad": r["theta"][i] for i, j in enumerate(JOINTS)},
+                   **{f"omega_{j}_rad_s": r["omega"][i] for i, j in enumerate(JOINTS)},
+                   **{f"domega_{j}_rad_s2": r["domega"][i] for i, j in enumerate(JOINTS)},
+                   **{f"{p}_{j}_{'W' if p == 'P' else 'N_m'}": r[f"{p}_{j}"] for p in PARTS for j in JOINTS}})
+    return res, frac, powc
+
+
+def _fmu_inverse(fmu_dir, res):
+    """The men's inverse dynamics through every FMU interface, and its deviation from CasADi."""
+    fmu_inv, fmu_dev, fmu_derived = {}, {}, {}
+    for rd in noload.READINGS:
+        ref = res["men"][rd]
+        fmu_inv[rd] = noload_fmu.inverse_dynamics_fmus(fmu_dir, ref, noload.CYCLES_MEN, rd)
+        for label, fr in fmu_inv[rd].items():
+            dev, derived = noload_fmu.inverse_dynamics_deviation(fr, ref, DEF_FRACTIONS, DEF_MEAN_POWER,
+                                                                 DEF_MAX_POWER)
+            fmu_dev.setdefault(label, {})[rd] = dev
+            fmu_derived.setdefault(label, {})[rd] = derived
+    return fmu_inv, fmu_dev, fmu_derived
+
+
+def _forward(out, fmu_dir, fmu_inv):
+    """The forward check of both readings with the FMI 2 and FMI 3 FMUs; one CSV per reading."""
+    fwd, fwd_metrics, fwd_log, method = {}, {}, {}, None
+    for rd in noload.READINGS:
+        fwd[rd], fwd_metrics[rd] = {}, {}
+        for version in (2, 3):
+            label = f"FMI{version} CS"
+            inv = fmu_inv[rd][f"FMI{version} ME"]   # torques from the FMU inverse dynamics
+            variants, fwd[rd][label], logs = noload_fmu.forward_check(
+                fmu_dir, inv, version, noload.CYCLES_MEN, rd, FORWARD_STEPS, FORWARD_STEPS_COARSE)
+            method = fwd[rd][label]["cs_integrator"]
+            fwd_log.update({f"{rd} {label} {key}": log for key, log in logs.items()})
+            fwd_metrics[rd][label] = variants
+        f3, f2 = fwd[rd]["FMI3 CS"], fwd[rd]["FMI2 CS"]
+        write_csv(out / f"forward_check_reading_{rd}.csv",
+                  {"time_s": f3["time"],
+                   **{f"theta_law_{j}_rad": f3["theta"][i] for i, j in enumerate(JOINTS)},
+                   **{f"theta_fmi3cs_{j}_rad": f3["fmu"][j] for j in JOINTS},
+                   **{f"theta_fmi2cs_{j}_rad": f2["fmu"][j] for j in JOINTS},
+                   **{f"error_fmi3cs_{j}_rad": f3["err"][j] for j in JOINTS}})
+    return fwd, fwd_metrics, fwd_log, method
+
+
 def _pct(ours, paper):
     return 100.0 * (ours - paper) / paper if paper else float("nan")
 
@@ -76,386 +135,7 @@ def _row(quantity, joint, paper, ours, unit, basis, note=""):
             "basis": basis, "note": note}
 
 
-def _cs_method(path):
-    """If the FMU offers a ``cs_method`` parameter, return (start_values, description)."""
-    from fmpy import read_model_description
-    md = read_model_description(str(path))
-    names = {v.name: v for v in md.modelVariables}
-    if "cs_method" in names:
-        return {"cs_method": 1}, "cs_method = 1 (Rosenbrock, stiff)"
-    return {}, "adaptive Dormand-Prince 5(4) (no cs_method parameter in this build)"
-
-
-def _quiet_run(*args, **kw):
-    """run_fmu with the FMU's and the solver's messages captured (the CVode failure this study
-    demonstrates goes into its report, not to the terminal); returns (result, message lines)."""
-    with captured_output() as lines:
-        res = run_fmu(*args, **kw)
-    return res, lines
-
-
-# ------------------------------------------------------------------- FMU inverse dynamics
-def _fmu_inverse(fmu_dir, ref, cycles, reading):
-    """Run FingerInverseDynamics in every interface on the grid of ``ref``.
-
-    fmpy applies the input signal at t_k, then (CS) calls doStep(t_k, h) and
-    records the outputs at t_k + h: in CS the recorded row k+1 is the
-    output for the inputs held from t_k, i.e. y(t_k). In ME the inputs are
-    applied at the output instant itself, so row k is y(t_k). The study
-    aligns the rows accordingly and returns, per interface, a dict shaped like
-    :func:`noload.inverse_dynamics_along_law`'s result on the same grid.
-    """
-    n = len(ref["t"])
-    dt = ref["period"] / n
-    t = np.arange(n + 1) * dt
-    sig = noload.motion_signal(t, cycles, reading)
-    out = {}
-    for label, version, iface in INTERFACES:
-        path = fmu_path(fmu_dir, "FingerInverseDynamics", version)
-        r, _ = _quiet_run(path, iface, t[-1], dt, inputs=sig, output=OUT_NAMES)
-        if len(r) != n + 1 or np.max(np.abs(r["time"] - t)) > 1e-12:
-            raise RuntimeError(f"{label}: unexpected output grid from fmpy")
-        rows = slice(1, n + 1) if iface == "CoSimulation" else slice(0, n)
-        res = {k: ref[k] for k in ("t", "theta", "omega", "domega", "period", "w")}
-        for name in OUT_NAMES:
-            res[name] = np.asarray(r[name][rows], dtype=float)
-        out[label] = res
-    return out
-
-
-def _deviation(fmu_res, ref):
-    """max over outputs of max_t |y_fmu - y_casadi| / max_t |y_casadi|."""
-    dev = {}
-    for name in OUT_NAMES:
-        scale = float(np.max(np.abs(ref[name])))
-        dev[name] = float(np.max(np.abs(fmu_res[name] - ref[name]))) / scale
-    return max(dev.values()), dev
-
-
-# --------------------------------------------------------------------------- forward check
-def _forward(fmu_dir, version, inv, steps, midpoint=True):
-    """Feed the inverse-dynamics torques to FingerDynamics (CS) over one cycle.
-
-    ``inv`` is an inverse-dynamics result on a uniform grid of N samples per
-    cycle; with ``steps`` communication steps (N divisible by 2*steps) the
-    torque held over step k is tau((k + 1/2) h) (midpoint feed) or tau(k h)
-    (left-point hold, for comparison).
-    """
-    n = len(inv["t"])
-    stride = n // steps
-    if stride * steps != n or (midpoint and stride % 2):
-        raise ValueError("the inverse grid does not contain the mid-step instants")
-    T = inv["period"]
-    h = T / steps
-    t = np.arange(steps + 1) * h
-    sig = np.zeros(steps + 1, dtype=[("time", float)] + [("tau_" + j, float) for j in JOINTS]
-                   + [(f, float) for f in FORCE_INPUTS])
-    sig["time"] = t
-    first = stride // 2 if midpoint else 0
-    for j in JOINTS:
-        held = inv["tau_" + j][first::stride]
-        sig["tau_" + j][:steps] = held
-        sig["tau_" + j][steps] = held[-1]   # past the last step: not used
-    path = fmu_path(fmu_dir, "FingerDynamics", version)
-    start, method = _cs_method(path)
-    r, log = _quiet_run(path, "CoSimulation", T, h, start_values=start, inputs=sig,
-                        output=[f"theta_{j}" for j in JOINTS] + [f"omega_{j}" for j in JOINTS])
-    return r, log, method
-
-
-def _forward_error(r, cycles, reading):
-    th, om, _ = noload.motion_law(r["time"], cycles, reading)
-    err = {j: np.asarray(r["theta_" + j]) - th[i] for i, j in enumerate(JOINTS)}
-    rate = {j: np.asarray(r["omega_" + j]) - om[i] for i, j in enumerate(JOINTS)}
-    return th, err, rate
-
-
-def _me_side_check(fmu_dir, inv):
-    """Why the forward check uses CS: FingerDynamics ME through fmpy's CVode driver.
-
-    (a) constant torques, ME (CVode) against CS over 0.2 s: tests the ME
-    equations themselves; (b) the time-varying midpoint torque signal of
-    reading A in ME at two tolerances: fmpy sets continuous inputs only at
-    the output instants (CVode, CV_NORMAL, is not reset, and has usually
-    stepped past the instant already), so the stiff model sees a staircase
-    applied late.
-    """
-    path = fmu_path(fmu_dir, "FingerDynamics", 3)
-    sv = {"tau_mcp": -0.05, "tau_pip": -0.03, "tau_dip": -0.01}
-    names = [f"theta_{j}" for j in JOINTS] + [f"omega_{j}" for j in JOINTS]
-    a, _ = _quiet_run(path, "ModelExchange", 0.2, 1e-3, start_values=sv, rtol=1e-10, output=names)
-    b, _ = _quiet_run(path, "CoSimulation", 0.2, 1e-3, start_values=sv, output=names)
-    out = {"constant_torque_me_vs_cs_max_abs_rad": float(max(np.max(np.abs(a[n] - b[n])) for n in names
-                                                             if n.startswith("theta"))),
-           "constant_torque": sv, "signal_runs": {}}
-    steps = FORWARD_STEPS
-    stride = len(inv["t"]) // steps
-    T = inv["period"]
-    h = T / steps
-    t = np.arange(steps + 1) * h
-    sig = np.zeros(steps + 1, dtype=[("time", float)] + [("tau_" + j, float) for j in JOINTS]
-                   + [(f, float) for f in FORCE_INPUTS])
-    sig["time"] = t
-    for j in JOINTS:
-        held = inv["tau_" + j][stride // 2::stride]
-        sig["tau_" + j][:steps] = held
-        sig["tau_" + j][steps] = held[-1]
-    for rtol in (1e-6, 1e-10):
-        key = f"rtol={rtol:g}"
-        try:
-            r, _ = _quiet_run(path, "ModelExchange", T, h, inputs=sig, rtol=rtol, output=names)
-            _, err, _ = _forward_error(r, noload.CYCLES_MEN, "A")
-            out["signal_runs"][key] = {"ok": True, "max_abs_error_rad": float(max(np.max(np.abs(e))
-                                                                                 for e in err.values()))}
-        except RuntimeError as e:   # fmpy raises RuntimeError with CVode's message
-            msg = str(e)
-            out["signal_runs"][key] = {"ok": False, "error": msg[msg.find("At t ="):] if "At t =" in msg else msg}
-    return out
-
-
-# --------------------------------------------------------------------------------- figures
-def _figures(out, res, fwd, pub):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    colors = dict(zip(JOINTS, ("C0", "C1", "C2")))
-    hasser = pub["hasser_max_torque"]
-
-    # Fig. 6 equivalent: the muscle torques per reading
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    for ax, rd in zip(axes, noload.READINGS):
-        r = res["men"][rd]
-        for i, j in enumerate(JOINTS):
-            pk = 1e3 * np.max(np.abs(r["tau_" + j]))
-            ax.plot(r["t"], 1e3 * r["tau_" + j], colors[j],
-                    label=f"$C_{{m{i + 1}}}$ {j.upper()} (peak {pk:.0f}; Hasser {hasser[j]:.0f} N mm, "
-                          f"{100 * pk / hasser[j]:.1f} %)")
-        ax.axhline(0, color="k", lw=0.5)
-        ax.set_xlabel("time (s)")
-        ax.set_ylabel("muscle torque (N mm)")
-        ax.set_title(f"Fig. 6, reading {rd} (one cycle, T = {r['period']:.4f} s)")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper left")
-    fig.tight_layout()
-    fig.savefig(out / "fig6_muscle_torques.png", dpi=120)
-    plt.close(fig)
-
-    # peaks against Hasser's limits (log scale: the limits are 10-40 times larger)
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    x = np.arange(3)
-    for k, (rd, off) in enumerate((("A", -0.25), ("B", 0.0))):
-        pk = [1e3 * np.max(np.abs(res["men"][rd]["tau_" + j])) for j in JOINTS]
-        ax.bar(x + off, pk, 0.25, label=f"peak |C_m|, reading {rd}")
-    ax.bar(x + 0.25, [hasser[j] for j in JOINTS], 0.25, color="0.6", label="Hasser's maximum (limit)")
-    ax.set_yscale("log")
-    ax.set_xticks(x, [j.upper() for j in JOINTS])
-    ax.set_ylabel("torque (N mm)")
-    ax.set_title("No-load muscle torque peaks against Hasser's limits")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "fig_hasser_limits.png", dpi=120)
-    plt.close(fig)
-
-    # torque parts per joint
-    fig, axes = plt.subplots(3, 2, figsize=(11, 8.5), sharex="col")
-    for c, rd in enumerate(noload.READINGS):
-        r = res["men"][rd]
-        for i, j in enumerate(JOINTS):
-            ax = axes[i, c]
-            for part, lab, st in (("tau", "$C_m$ total", "k-"), ("tau_k", "$C_k$ stiffness", "C0-"),
-                                  ("tau_c", "$C_c$ damping", "C1-"), ("tau_d", "$C_d$ dynamic", "C2-")):
-                ax.plot(r["t"], 1e3 * r[f"{part}_{j}"], st, lw=1.2 if part == "tau" else 1.0, label=lab)
-            ax.set_ylabel(f"{j.upper()} (N mm)")
-            ax.grid(alpha=0.3)
-            if i == 0:
-                ax.set_title(f"torque parts, reading {rd}")
-                ax.legend(fontsize=7, ncol=2)
-        axes[2, c].set_xlabel("time (s)")
-    fig.tight_layout()
-    fig.savefig(out / "fig_torque_parts.png", dpi=120)
-    plt.close(fig)
-
-    # joint powers
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    for ax, rd in zip(axes, noload.READINGS):
-        r = res["men"][rd]
-        for j in JOINTS:
-            ax.plot(r["t"], r["P_" + j], colors[j], label=f"$P$ {j.upper()} (max {np.max(r['P_' + j]):.3f} W)")
-            ax.axhline(pub["max_power"][j], color=colors[j], ls="--", lw=0.8)
-        tot = sum(r["P_" + j] for j in JOINTS)
-        ax.plot(r["t"], tot, "k", lw=0.8, label=f"sum (mean {np.mean(tot):.3f} W)")
-        ax.axhline(pub["mean_power"][""], color="k", ls=":", lw=0.8)
-        ax.set_xlabel("time (s)")
-        ax.set_ylabel("power (W)")
-        ax.set_title(f"joint powers, reading {rd} (dashed: paper's max, dotted: 1.3 W)")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "fig_joint_powers.png", dpi=120)
-    plt.close(fig)
-
-    # motion law
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    for rd, st in (("A", "-"), ("B", "--")):
-        r = res["men"][rd]
-        for i, j in enumerate(JOINTS):
-            axes[0].plot(r["t"], np.degrees(r["theta"][i]), colors[j] + st, label=f"{j.upper()} reading {rd}")
-            axes[1].plot(r["t"], r["omega"][i], colors[j] + st, label=f"{j.upper()} reading {rd}")
-    for j in JOINTS:
-        axes[1].axhline(pub["omega_max_men"][j], color=colors[j], ls=":", lw=0.8)
-        axes[1].axhline(-pub["omega_max_men"][j], color=colors[j], ls=":", lw=0.8)
-    axes[0].set_ylabel("joint angle (deg)")
-    axes[1].set_ylabel("joint rate (rad/s)")
-    axes[1].set_title("rates (dotted: Table 9 omega max, men)")
-    axes[0].set_title("motion law, men (N = 26.1)")
-    for ax in axes:
-        ax.set_xlabel("time (s)")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
-    fig.savefig(out / "fig_motion_law.png", dpi=120)
-    plt.close(fig)
-
-    # forward check
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    for ax, rd in zip(axes, noload.READINGS):
-        for label, f in fwd[rd].items():
-            st = "-" if label.startswith("FMI3") else ":"
-            for j in JOINTS:
-                ax.semilogy(f["time"][1:], np.abs(f["err"][j][1:]) + 1e-16, colors[j] + st,
-                            label=f"{j.upper()} {label}")
-        ax.axhline(1e-4, color="r", lw=0.8, label="1e-4 rad requirement")
-        ax.set_xlabel("time (s)")
-        ax.set_ylabel("|theta_FMU - theta_law| (rad)")
-        ax.set_title(f"forward check, reading {rd}, h = T/{FORWARD_STEPS}, mid-step torque")
-        ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
-    fig.savefig(out / "fig_forward_check.png", dpi=120)
-    plt.close(fig)
-
-
-# ------------------------------------------------------------------------------------ main
-def main(out_dir, fmu_dir="fmu"):
-    """Run the study and write its results to ``out_dir``; return the metrics."""
-    t_start = time.time()
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    pub = noload.published()
-
-    # ------------------------------------------------------------- Table 9
-    t9 = noload.table9()
-    subjects = read_table("noload_cycles")
-    sub_rows, population = [], {}
-    for sex, code in (("men", "M"), ("women", "F")):
-        n = np.array([s["cycles_in_10_s"] for s in subjects if s["sex"] == code], dtype=float)
-        om = {j: np.array([noload.omega_max(x, "B")[j] for x in n]) for j in JOINTS}
-        for s in (s for s in subjects if s["sex"] == code):
-            row = {"sex": sex, "subject": s["subject"], "cycles_in_10_s": float(s["cycles_in_10_s"]),
-                   "freq_Hz": s["cycles_in_10_s"] / noload.TEST_DURATION}
-            for rd in noload.READINGS:
-                o = noload.omega_max(s["cycles_in_10_s"], rd)
-                row.update({f"omega_max_{j}_{rd}_rad_s": o[j] for j in JOINTS})
-            sub_rows.append(row)
-        population[sex] = {
-            "subjects": int(len(n)), "cycles_mean": float(n.mean()), "cycles_sd": float(n.std(ddof=1)),
-            "cycles_min": float(n.min()), "cycles_max": float(n.max()),
-            "freq_Hz_mean": float(n.mean() / noload.TEST_DURATION),
-            "omega_max_mean_rad_s": {j: float(om[j].mean()) for j in JOINTS},
-            "omega_max_sd_rad_s": {j: float(om[j].std(ddof=1)) for j in JOINTS},
-            "paper": {"cycles_mean": pub[f"mean_cycles_{sex}"][""], "cycles_sd": pub[f"sd_cycles_{sex}"][""],
-                      "freq_Hz": {"men": 2.61, "women": 2.6}[sex]}}
-    _write_rows(out / "table9_subjects.csv", sub_rows, list(sub_rows[0]))
-
-    # ------------------------------------------------- inverse dynamics, CasADi
-    res = {sex: {rd: noload.inverse_dynamics_along_law(n, rd, samples=SAMPLES) for rd in noload.READINGS}
-           for sex, n in SEXES}
-    cmp = noload.compare_with_paper(noload.CYCLES_MEN, samples=SAMPLES)
-    frac = {sex: {rd: noload.fraction_candidates(res[sex][rd]) for rd in noload.READINGS} for sex, _ in SEXES}
-    powc = {sex: {rd: noload.power_candidates(res[sex][rd]) for rd in noload.READINGS} for sex, _ in SEXES}
-    for rd in noload.READINGS:
-        r = res["men"][rd]
-        _write_csv(out / f"inverse_dynamics_men_reading_{rd}.csv",
-                   {"time_s": r["t"],
-                    **{f"theta_{j}_rad": r["theta"][i] for i, j in enumerate(JOINTS)},
-                    **{f"omega_{j}_rad_s": r["omega"][i] for i, j in enumerate(JOINTS)},
-                    **{f"domega_{j}_rad_s2": r["domega"][i] for i, j in enumerate(JOINTS)},
-                    **{f"{p}_{j}_{'W' if p == 'P' else 'N_m'}": r[f"{p}_{j}"] for p in PARTS for j in JOINTS}})
-
-    # ------------------------------------------------- inverse dynamics, FMUs
-    fmu_inv, fmu_dev, fmu_derived = {}, {}, {}
-    for rd in noload.READINGS:
-        ref = res["men"][rd]
-        fmu_inv[rd] = _fmu_inverse(fmu_dir, ref, noload.CYCLES_MEN, rd)
-        for label, fr in fmu_inv[rd].items():
-            mx, per = _deviation(fr, ref)
-            fc = noload.fraction_candidates(fr)[DEF_FRACTIONS]
-            pc = noload.power_candidates(fr)
-            d_frac = max(abs(fc[f][j] - frac["men"][rd][DEF_FRACTIONS][f][j]) for f in FRACTIONS for j in JOINTS)
-            d_pmax = max(abs(pc["max"][DEF_MAX_POWER][j] - powc["men"][rd]["max"][DEF_MAX_POWER][j])
-                         for j in JOINTS)
-            d_pmean = abs(pc["mean"][DEF_MEAN_POWER] - powc["men"][rd]["mean"][DEF_MEAN_POWER])
-            fmu_dev.setdefault(label, {})[rd] = {"max_rel_deviation": mx, "per_output": per}
-            fmu_derived.setdefault(label, {})[rd] = {
-                "fractions_pct_points": d_frac, "max_joint_power_W": d_pmax, "mean_power_W": d_pmean,
-                "max_joint_power_W_values": pc["max"][DEF_MAX_POWER],
-                "mean_power_W_value": pc["mean"][DEF_MEAN_POWER],
-                "fractions_values": fc}
-    fmu_max_dev = max(v[rd]["max_rel_deviation"] for v in fmu_dev.values() for rd in noload.READINGS)
-
-    # ------------------------------------------------- forward check (FMU CS)
-    fwd, fwd_metrics, fwd_log = {}, {}, {}
-    method = None
-    for rd in noload.READINGS:
-        fwd[rd], fwd_metrics[rd] = {}, {}
-        for version in (2, 3):
-            label = f"FMI{version} CS"
-            inv = fmu_inv[rd][f"FMI{version} ME"]   # torques from the FMU inverse dynamics
-            variants = {}
-            for key, steps, mid in (("midpoint", FORWARD_STEPS, True),
-                                    ("midpoint_coarse", FORWARD_STEPS_COARSE, True),
-                                    ("left_point", FORWARD_STEPS, False)):
-                r, log, method = _forward(fmu_dir, version, inv, steps, midpoint=mid)
-                th, err, rate = _forward_error(r, noload.CYCLES_MEN, rd)
-                variants[key] = {
-                    "steps_per_cycle": steps, "h_s": inv["period"] / steps,
-                    "max_abs_error_rad": {j: float(np.max(np.abs(err[j]))) for j in JOINTS},
-                    "max_abs_rate_error_rad_s": {j: float(np.max(np.abs(rate[j]))) for j in JOINTS},
-                    "fmu_messages": len(log)}
-                fwd_log[f"{rd} {label} {key}"] = log
-                if key == "midpoint":
-                    fwd[rd][label] = {"time": np.asarray(r["time"]), "err": err, "theta": th,
-                                      "fmu": {j: np.asarray(r["theta_" + j]) for j in JOINTS}}
-            fwd_metrics[rd][label] = variants
-        f3 = fwd[rd]["FMI3 CS"]
-        f2 = fwd[rd]["FMI2 CS"]
-        _write_csv(out / f"forward_check_reading_{rd}.csv",
-                   {"time_s": f3["time"],
-                    **{f"theta_law_{j}_rad": f3["theta"][i] for i, j in enumerate(JOINTS)},
-                    **{f"theta_fmi3cs_{j}_rad": f3["fmu"][j] for j in JOINTS},
-                    **{f"theta_fmi2cs_{j}_rad": f2["fmu"][j] for j in JOINTS},
-                    **{f"error_fmi3cs_{j}_rad": f3["err"][j] for j in JOINTS}})
-    me_check = _me_side_check(fmu_dir, fmu_inv["A"]["FMI3 ME"])
-    fwd_max = max(v["midpoint"]["max_abs_error_rad"][j] for rd in noload.READINGS
-                  for v in fwd_metrics[rd].values() for j in JOINTS)
-
-    # ------------------------------------------------- which reading reproduces what
-    best = cmp["best"]
-    reading_per_number = {}
-    om_err = {rd: max(abs(t9[s][rd][j]["error"]) for s, _ in SEXES for j in JOINTS) for rd in noload.READINGS}
-    reading_per_number["table9_omega_max"] = min(om_err, key=om_err.get)
-    fr_err = {rd: cmp[rd]["fractions"][best[rd]["fractions"]]["max_abs_error_pct_points"] for rd in noload.READINGS}
-    reading_per_number["table10_fractions"] = min(fr_err, key=fr_err.get)
-    pm_err = {rd: abs(cmp[rd]["power_mean"][best[rd]["power_mean"]]["error"]) for rd in noload.READINGS}
-    reading_per_number["mean_power"] = min(pm_err, key=pm_err.get)
-    px_err = {rd: max(abs(v["error"]) for v in cmp[rd]["power_max"][best[rd]["power_max"]].values())
-              for rd in noload.READINGS}
-    reading_per_number["max_joint_power"] = min(px_err, key=px_err.get)
-    RF = reading_per_number["table10_fractions"]
-    RP = reading_per_number["max_joint_power"]
-
-    # ------------------------------------------------- comparison table
+def _table9_rows(pub, population, t9):
     rows = []
     for sex, _ in SEXES:
         p = population[sex]
@@ -469,6 +149,11 @@ def main(out_dir, fmu_dir="fmu"):
             rows.append(_row(f"Table 9 omega max, {sex}", j, pub[f"omega_max_{sex}"][j],
                              t9[sex]["B"][j]["model"], "rad/s", "reading B: pi D N / 10",
                              f"reading A gives {t9[sex]['A'][j]['model']:.3f}"))
+    return rows
+
+
+def _table10_power_rows(pub, frac, powc, RF, RP):
+    rows = []
     for f in FRACTIONS:
         for j in JOINTS:
             rows.append(_row(f"Table 10 {f}", j, pub[f][j], frac["men"][RF][DEF_FRACTIONS][f][j], "%",
@@ -479,6 +164,12 @@ def main(out_dir, fmu_dir="fmu"):
     for j in JOINTS:
         rows.append(_row("maximum joint power", j, pub["max_power"][j], powc["men"][RP]["max"][DEF_MAX_POWER][j],
                          "W", f"reading {RP}, {DEF_MAX_POWER}"))
+    return rows
+
+
+def _torque_rows(pub, res):
+    """Peaks against Hasser's limits, and the mean MCP torque against Deshpande's (rows, metrics)."""
+    rows = []
     for rd in noload.READINGS:
         for j in JOINTS:
             pk = 1e3 * float(np.max(np.abs(res["men"][rd]["tau_" + j])))
@@ -495,10 +186,13 @@ def main(out_dir, fmu_dir="fmu"):
             rows.append(_row(f"Deshpande mean total MCP torque, {sex} (literature, other experiment)", "mcp",
                              pub[f"deshpande_mean_total_torque_{sex}"]["mcp"], m_abs, "N mm",
                              f"reading {rd}, mean_t |C_m1|, N = {dict(SEXES)[sex]}", f"RMS {rms:.1f} N mm"))
-    _write_rows(out / "comparison.csv", rows, list(rows[0]))
+    return rows, desh
 
-    # ------------------------------------------------- metrics
-    metrics = {
+
+def _reading_metrics(t9, population, frac, powc, cmp, rpn):
+    """Table 9, the powers and fractions of the reproducing readings, every candidate."""
+    RF = rpn["table10_fractions"]
+    return {
         "omega_max_rad_s": {sex: {j: t9[sex]["B"][j]["model"] for j in JOINTS} for sex, _ in SEXES},
         "omega_max_reading": "B",
         "omega_max_rad_s_by_reading": {rd: {sex: {j: t9[sex][rd][j]["model"] for j in JOINTS} for sex, _ in SEXES}
@@ -520,8 +214,13 @@ def main(out_dir, fmu_dir="fmu"):
             rd: {k: v["max_abs_error_pct_points"] for k, v in cmp[rd]["fractions"].items()} for rd in noload.READINGS},
         "power_candidates": {rd: powc["men"][rd] for rd in noload.READINGS},
         "power_candidate_definitions": POWER_DEFINITIONS,
-        "best_candidates": best,
-        "reading_per_number": reading_per_number,
+        "best_candidates": cmp["best"],
+        "reading_per_number": rpn}
+
+
+def _torque_metrics(pub, res, frac, powc, desh, rows):
+    """The women's numbers, periods, torque peaks and limits, the paper's values, the comparison rows."""
+    return {
         "women": {"max_joint_power_W": {rd: powc["women"][rd]["max"][DEF_MAX_POWER] for rd in noload.READINGS},
                   "mean_power_W": {rd: powc["women"][rd]["mean"][DEF_MEAN_POWER] for rd in noload.READINGS},
                   "fractions": {rd: frac["women"][rd][DEF_FRACTIONS] for rd in noload.READINGS}},
@@ -533,33 +232,208 @@ def main(out_dir, fmu_dir="fmu"):
         "paper": {"omega_max_rad_s": {s: pub[f"omega_max_{s}"] for s, _ in SEXES},
                   "fractions": {f: pub[f] for f in FRACTIONS}, "mean_power_W": pub["mean_power"][""],
                   "max_joint_power_W": pub["max_power"]},
-        "comparison": rows,
-        "fmu_inverse_vs_casadi": {"max_rel_deviation": fmu_max_dev,
-                                  "per_interface": {k: {rd: v[rd]["max_rel_deviation"] for rd in v}
-                                                    for k, v in fmu_dev.items()},
-                                  "derived_abs_deviation": {k: {rd: {q: v[rd][q] for q in
-                                                                     ("fractions_pct_points", "max_joint_power_W",
-                                                                      "mean_power_W")} for rd in v}
-                                                            for k, v in fmu_derived.items()},
-                                  "samples_per_cycle": SAMPLES},
+        "comparison": rows}
+
+
+def _fmu_metrics(fmu_dev, fmu_derived, fwd_metrics, method, me_check):
+    """The FMU inverse dynamics against CasADi, and the forward check."""
+    derived_keys = ("fractions_pct_points", "max_joint_power_W", "mean_power_W")
+    fwd_max = max(v["midpoint"]["max_abs_error_rad"][j] for rd in noload.READINGS
+                  for v in fwd_metrics[rd].values() for j in JOINTS)
+    return {
+        "fmu_inverse_vs_casadi": {
+            "max_rel_deviation": max(v[rd]["max_rel_deviation"] for v in fmu_dev.values() for rd in noload.READINGS),
+            "per_interface": {k: {rd: v[rd]["max_rel_deviation"] for rd in v} for k, v in fmu_dev.items()},
+            "derived_abs_deviation": {k: {rd: {q: v[rd][q] for q in derived_keys} for rd in v}
+                                      for k, v in fmu_derived.items()},
+            "samples_per_cycle": SAMPLES},
         "forward_check": {"max_abs_error_rad": {rd: {k: v["midpoint"]["max_abs_error_rad"]
                                                      for k, v in fwd_metrics[rd].items()} for rd in noload.READINGS},
                           "max_abs_error_rad_overall": fwd_max,
                           "variants": fwd_metrics, "cs_integrator": method,
                           "feed": "torque at mid-step tau((k + 1/2) h) held over [k h, (k + 1) h]",
                           "steps_per_cycle": FORWARD_STEPS,
-                          "model_exchange_side_check": me_check},
-        "samples_per_cycle": SAMPLES,
-        "cycles": dict(SEXES),
-        "hasser_unit_assumed": noload.HASSER_UNIT_ASSUMED,
-        "table9_sex_difference_welch": noload.sex_difference(),
-    }
+                          "model_exchange_side_check": me_check}}
+
+
+def _sampling_sensitivity(RF):
+    """The fractions of reading ``RF`` without gravity and with 100 samples a cycle (for the report)."""
+    g0 = noload.fraction_candidates(noload.inverse_dynamics_along_law(noload.CYCLES_MEN, RF, {"g": 0.0}, SAMPLES))
+    n100 = noload.fraction_candidates(noload.inverse_dynamics_along_law(noload.CYCLES_MEN, RF, None, 100))
+    return g0, n100
+
+
+def main(out_dir, fmu_dir="fmu"):
+    """Run the study and write its results to ``out_dir``."""
+    t_start = time.time()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    pub, t9 = noload.published(), noload.table9()
+    sub_rows, population = noload.table9_population()
+    write_rows(out / "table9_subjects.csv", sub_rows, list(sub_rows[0]))
+    res, frac, powc = _casadi(out)
+    cmp = noload.compare_with_paper(noload.CYCLES_MEN, samples=SAMPLES)
+    fmu_inv, fmu_dev, fmu_derived = _fmu_inverse(fmu_dir, res)
+    fwd, fwd_metrics, fwd_log, method = _forward(out, fmu_dir, fmu_inv)
+    me_check = noload_fmu.model_exchange_check(fmu_dir, fmu_inv["A"]["FMI3 ME"], FORWARD_STEPS)
+    rpn = noload.reading_per_number(t9, cmp)
+    RF, RP = rpn["table10_fractions"], rpn["max_joint_power"]
+    torque_rows, desh = _torque_rows(pub, res)
+    rows = _table9_rows(pub, population, t9) + _table10_power_rows(pub, frac, powc, RF, RP) + torque_rows
+    write_rows(out / "comparison.csv", rows, list(rows[0]))
+    metrics = {**_reading_metrics(t9, population, frac, powc, cmp, rpn),
+               **_torque_metrics(pub, res, frac, powc, desh, rows),
+               **_fmu_metrics(fmu_dev, fmu_derived, fwd_metrics, method, me_check),
+               "samples_per_cycle": SAMPLES, "cycles": dict(SEXES),
+               "hasser_unit_assumed": noload.HASSER_UNIT_ASSUMED,
+               "table9_sex_difference_welch": noload.sex_difference()}
     _figures(out, res, fwd, pub)
     metrics["runtime_s"] = time.time() - t_start
-    return StudyResult(metrics, _report(metrics, rows, cmp, fwd_log, population, pub))
+    sensitivity = _sampling_sensitivity(RF)
+    return StudyResult(metrics, _report(metrics, rows, fwd_log, population, pub, sensitivity))
 
 
-# ---------------------------------------------------------------------------------- report
+# ----------------------------------------------------------------------- figures
+COLORS = dict(zip(JOINTS, ("C0", "C1", "C2")))
+
+
+def _fig6_muscle_torques(plt, out, res, hasser):
+    """Fig. 6 equivalent: the muscle torques per reading."""
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, rd in zip(axes, noload.READINGS):
+        r = res["men"][rd]
+        for i, j in enumerate(JOINTS):
+            pk = 1e3 * np.max(np.abs(r["tau_" + j]))
+            ax.plot(r["t"], 1e3 * r["tau_" + j], COLORS[j],
+                    label=f"$C_{{m{i + 1}}}$ {j.upper()} (peak {pk:.0f}; Hasser {hasser[j]:.0f} N mm, "
+                          f"{100 * pk / hasser[j]:.1f} %)")
+        ax.axhline(0, color="k", lw=0.5)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("muscle torque (N mm)")
+        ax.set_title(f"Fig. 6, reading {rd} (one cycle, T = {r['period']:.4f} s)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(out / "fig6_muscle_torques.png", dpi=120)
+    plt.close(fig)
+
+
+def _fig_hasser_limits(plt, out, res, hasser):
+    """Peaks against Hasser's limits (log scale: the limits are 10-40 times larger)."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    x = np.arange(3)
+    for k, (rd, off) in enumerate((("A", -0.25), ("B", 0.0))):
+        pk = [1e3 * np.max(np.abs(res["men"][rd]["tau_" + j])) for j in JOINTS]
+        ax.bar(x + off, pk, 0.25, label=f"peak |C_m|, reading {rd}")
+    ax.bar(x + 0.25, [hasser[j] for j in JOINTS], 0.25, color="0.6", label="Hasser's maximum (limit)")
+    ax.set_yscale("log")
+    ax.set_xticks(x, [j.upper() for j in JOINTS])
+    ax.set_ylabel("torque (N mm)")
+    ax.set_title("No-load muscle torque peaks against Hasser's limits")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "fig_hasser_limits.png", dpi=120)
+    plt.close(fig)
+
+
+def _fig_torque_parts(plt, out, res):
+    """Torque parts per joint."""
+    fig, axes = plt.subplots(3, 2, figsize=(11, 8.5), sharex="col")
+    for c, rd in enumerate(noload.READINGS):
+        r = res["men"][rd]
+        for i, j in enumerate(JOINTS):
+            ax = axes[i, c]
+            for part, lab, st in (("tau", "$C_m$ total", "k-"), ("tau_k", "$C_k$ stiffness", "C0-"),
+                                  ("tau_c", "$C_c$ damping", "C1-"), ("tau_d", "$C_d$ dynamic", "C2-")):
+                ax.plot(r["t"], 1e3 * r[f"{part}_{j}"], st, lw=1.2 if part == "tau" else 1.0, label=lab)
+            ax.set_ylabel(f"{j.upper()} (N mm)")
+            ax.grid(alpha=0.3)
+            if i == 0:
+                ax.set_title(f"torque parts, reading {rd}")
+                ax.legend(fontsize=7, ncol=2)
+        axes[2, c].set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(out / "fig_torque_parts.png", dpi=120)
+    plt.close(fig)
+
+
+def _fig_joint_powers(plt, out, res, pub):
+    """Joint powers."""
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, rd in zip(axes, noload.READINGS):
+        r = res["men"][rd]
+        for j in JOINTS:
+            ax.plot(r["t"], r["P_" + j], COLORS[j], label=f"$P$ {j.upper()} (max {np.max(r['P_' + j]):.3f} W)")
+            ax.axhline(pub["max_power"][j], color=COLORS[j], ls="--", lw=0.8)
+        tot = sum(r["P_" + j] for j in JOINTS)
+        ax.plot(r["t"], tot, "k", lw=0.8, label=f"sum (mean {np.mean(tot):.3f} W)")
+        ax.axhline(pub["mean_power"][""], color="k", ls=":", lw=0.8)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("power (W)")
+        ax.set_title(f"joint powers, reading {rd} (dashed: paper's max, dotted: 1.3 W)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "fig_joint_powers.png", dpi=120)
+    plt.close(fig)
+
+
+def _fig_motion_law(plt, out, res, pub):
+    """The motion law."""
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for rd, st in (("A", "-"), ("B", "--")):
+        r = res["men"][rd]
+        for i, j in enumerate(JOINTS):
+            axes[0].plot(r["t"], np.degrees(r["theta"][i]), COLORS[j] + st, label=f"{j.upper()} reading {rd}")
+            axes[1].plot(r["t"], r["omega"][i], COLORS[j] + st, label=f"{j.upper()} reading {rd}")
+    for j in JOINTS:
+        axes[1].axhline(pub["omega_max_men"][j], color=COLORS[j], ls=":", lw=0.8)
+        axes[1].axhline(-pub["omega_max_men"][j], color=COLORS[j], ls=":", lw=0.8)
+    axes[0].set_ylabel("joint angle (deg)")
+    axes[1].set_ylabel("joint rate (rad/s)")
+    axes[1].set_title("rates (dotted: Table 9 omega max, men)")
+    axes[0].set_title("motion law, men (N = 26.1)")
+    for ax in axes:
+        ax.set_xlabel("time (s)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(out / "fig_motion_law.png", dpi=120)
+    plt.close(fig)
+
+
+def _fig_forward_check(plt, out, fwd):
+    """The forward check."""
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, rd in zip(axes, noload.READINGS):
+        for label, f in fwd[rd].items():
+            st = "-" if label.startswith("FMI3") else ":"
+            for j in JOINTS:
+                ax.semilogy(f["time"][1:], np.abs(f["err"][j][1:]) + 1e-16, COLORS[j] + st,
+                            label=f"{j.upper()} {label}")
+        ax.axhline(1e-4, color="r", lw=0.8, label="1e-4 rad requirement")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("|theta_FMU - theta_law| (rad)")
+        ax.set_title(f"forward check, reading {rd}, h = T/{FORWARD_STEPS}, mid-step torque")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(out / "fig_forward_check.png", dpi=120)
+    plt.close(fig)
+
+
+def _figures(out, res, fwd, pub):
+    plt = _pyplot()
+    hasser = pub["hasser_max_torque"]
+    _fig6_muscle_torques(plt, out, res, hasser)
+    _fig_hasser_limits(plt, out, res, hasser)
+    _fig_torque_parts(plt, out, res)
+    _fig_joint_powers(plt, out, res, pub)
+    _fig_motion_law(plt, out, res, pub)
+    _fig_forward_check(plt, out, fwd)
+
+
+# ------------------------------------------------------------------------ report
 def _c(text):
     """A markdown table cell: escape the pipes."""
     return str(text).replace("|", "\\|")
@@ -589,8 +463,8 @@ EXPLAIN = {
         "not a published result of this model."),
 }
 
-
-def _report(m, rows, cmp, fwd_log, population, pub):
+def _intro_section(m, pub):
+    """Title, the motion law, the two readings and which reproduces what."""
     RF, RP = m["fractions_reading"], m["reading_per_number"]["max_joint_power"]
     L = ["# Study finger_dynamics", "",
          "Reproduction of the no-load test of Chen Chen et al. (2013), *Constraint Study for a Hand "
@@ -626,41 +500,50 @@ def _report(m, rows, cmp, fwd_log, population, pub):
         DEF_MAX_POWER, RP,
         max(abs(m["max_joint_power_W"]["A"][j] - pub["max_power"][j]) for j in JOINTS),
         max(abs(m["max_joint_power_W"]["B"][j] - pub["max_power"][j]) for j in JOINTS)))
-    L += ["", "So the paper computed Table 9 with t1 = 10/N as the full period (reading B, also its "
-          "\"average freq.\" N/10 Hz), but ran its inverse dynamics with the law as printed (reading A: "
-          "the finger moving at half the measured speed). Each published number below is compared with "
-          "the reading that reproduces it; the other reading is reported beside it.", "",
-          "## Definitions used", "",
-          "- Muscle torque of joint j: `C_mj = C_kj + C_cj + C_dj` (FingerInverseDynamics outputs `tau_j`, "
-          "`tau_k_j`, `tau_c_j`, `tau_d_j`): stiffness `C_k = k_j theta_j`, damping `C_c = c_j omega_j`, "
-          "dynamic `C_d = M(theta) domega + h(theta, omega) + G(theta)` (inertia, Coriolis/centrifugal, "
-          "gravity).",
-          f"- Table 10 (reading {RF}): `f_xj = mean_t[ |C_xj(t)| / (|C_kj(t)| + |C_cj(t)| + |C_dj(t)|) ]`, "
-          "x = k, c, d, the cycle mean (uniform samples, end point excluded) of the instantaneous share. "
-          "The paper writes `f_kj = |C_kj|/|C_mj|`; its printed fractions add up to 100 % in every column, "
-          "which a denominator |C_k + C_c + C_d| would not give (and the cycle mean of |C_x|/|C_m| diverges "
-          "where C_m crosses zero). The other candidates are listed below.",
-          "- Joint power: `P_j(t) = C_mj(t) omega_j(t)`.",
-          f"- Mean power (reading {m['reading_per_number']['mean_power']}): `mean_t sum_j P_j(t)` over one "
-          "cycle, the net power the muscles deliver, equal to the power dissipated by the joint dampers "
-          "(springs and inertia return their energy over a cycle).",
-          f"- Maximum joint power (reading {RP}): `max_t P_j(t)` over one cycle (equal to max_t |P_j|).",
-          f"- Men N = {noload.CYCLES_MEN}, women N = {noload.CYCLES_WOMEN} cycles in 10 s; the no-load "
-          f"numbers are for men; {SAMPLES} samples per cycle.", "",
-          "## The paper's numbers beside ours", "",
-          "| quantity | joint | paper | ours | unit | distance | distance (%) | basis | note |",
-          "|---|---|---|---|---|---|---|---|---|"]
+    return L
+
+
+def _definitions_section(m, rows):
+    """The definitions used and the paper's numbers beside ours."""
+    RF, RP = m["fractions_reading"], m["reading_per_number"]["max_joint_power"]
+    L = ["", "So the paper computed Table 9 with t1 = 10/N as the full period (reading B, also its "
+         "\"average freq.\" N/10 Hz), but ran its inverse dynamics with the law as printed (reading A: "
+         "the finger moving at half the measured speed). Each published number below is compared with "
+         "the reading that reproduces it; the other reading is reported beside it.", "",
+         "## Definitions used", "",
+         "- Muscle torque of joint j: `C_mj = C_kj + C_cj + C_dj` (FingerInverseDynamics outputs `tau_j`, "
+         "`tau_k_j`, `tau_c_j`, `tau_d_j`): stiffness `C_k = k_j theta_j`, damping `C_c = c_j omega_j`, "
+         "dynamic `C_d = M(theta) domega + h(theta, omega) + G(theta)` (inertia, Coriolis/centrifugal, "
+         "gravity).",
+         f"- Table 10 (reading {RF}): `f_xj = mean_t[ |C_xj(t)| / (|C_kj(t)| + |C_cj(t)| + |C_dj(t)|) ]`, "
+         "x = k, c, d, the cycle mean (uniform samples, end point excluded) of the instantaneous share. "
+         "The paper writes `f_kj = |C_kj|/|C_mj|`; its printed fractions add up to 100 % in every column, "
+         "which a denominator |C_k + C_c + C_d| would not give (and the cycle mean of |C_x|/|C_m| diverges "
+         "where C_m crosses zero). The other candidates are listed below.",
+         "- Joint power: `P_j(t) = C_mj(t) omega_j(t)`.",
+         f"- Mean power (reading {m['reading_per_number']['mean_power']}): `mean_t sum_j P_j(t)` over one "
+         "cycle, the net power the muscles deliver, equal to the power dissipated by the joint dampers "
+         "(springs and inertia return their energy over a cycle).",
+         f"- Maximum joint power (reading {RP}): `max_t P_j(t)` over one cycle (equal to max_t |P_j|).",
+         f"- Men N = {noload.CYCLES_MEN}, women N = {noload.CYCLES_WOMEN} cycles in 10 s; the no-load "
+         f"numbers are for men; {SAMPLES} samples per cycle.", "",
+         "## The paper's numbers beside ours", "",
+         "| quantity | joint | paper | ours | unit | distance | distance (%) | basis | note |",
+         "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         nd = 4 if r["unit"] in ("rad/s", "W", "Hz") else 2 if r["unit"] == "%" else 3 if r["unit"] == "1" else 1
         L.append(f"| {_c(r['quantity'])} | {r['joint'].upper()} | {r['paper']:g} | {r['ours']:.{nd}f} | "
                  f"{r['unit']} | {r['abs_distance']:+.{nd}f} | {r['rel_distance_pct']:+.2f} | {_c(r['basis'])} | "
                  f"{_c(r['note'])} |")
-    # explanations
+    return L
+
+
+def _distances_section(m, rows, sensitivity):
+    """The published numbers more than 5 % away, explained."""
+    g0, n100 = sensitivity
     over = [r for r in rows if abs(r["rel_distance_pct"]) > 5]
-    L += ["", "## Distances above 5 %", ""]
+    L = ["", "## Distances above 5 %", ""]
     fr_all = max(abs(r["abs_distance"]) for r in rows if r["quantity"].startswith("Table 10"))
-    g0 = noload.fraction_candidates(noload.inverse_dynamics_along_law(noload.CYCLES_MEN, RF, {"g": 0.0}, SAMPLES))
-    n100 = noload.fraction_candidates(noload.inverse_dynamics_along_law(noload.CYCLES_MEN, RF, None, 100))
     fmt = lambda d: ", ".join(f"{j.upper()} {d['f_d'][j]:.2f} %" for j in JOINTS)  # noqa: E731
     listed = set()
     for r in over:
@@ -684,19 +567,28 @@ def _report(m, rows, cmp, fwd_log, population, pub):
         L += [f"- **{key}** ({who}): {text}", ""]
     if not over:
         L += ["None.", ""]
-    L += ["Every other published number is within 5 %: Table 9 to the printed rounding, f_k and f_c within "
-          "{:.1f} % (relative), the mean power +{:.1f} % (the paper rounds to 2 digits) and the maximum joint "
-          "powers within {:.1f} %. With the women's N = 26 the maximum powers are ".format(
-              max(abs(r["rel_distance_pct"]) for r in rows if r["quantity"] in ("Table 10 f_k", "Table 10 f_c")),
-              [r for r in rows if r["quantity"] == "mean power"][0]["rel_distance_pct"],
-              max(abs(r["rel_distance_pct"]) for r in rows if r["quantity"] == "maximum joint power"))
-          + ", ".join(f"{j.upper()} {m['women']['max_joint_power_W'][RP][j]:.3f}" for j in JOINTS)
-          + f" W and the mean power {m['women']['mean_power_W'][RP]:.3f} W (reading {RP}).", ""]
+    return L
 
-    # candidates
-    L += ["## All candidate definitions (men)", "",
-          "Fractions, percent (MCP / PIP / DIP) and the largest distance to Table 10 in percentage points:", "",
-          "| reading | candidate | definition | f_k | f_c | f_d | max distance (pp) |", "|---|---|---|---|---|---|---|"]
+
+def _within_5_section(m, rows):
+    RP = m["reading_per_number"]["max_joint_power"]
+    L = ["Every other published number is within 5 %: Table 9 to the printed rounding, f_k and f_c within "
+         "{:.1f} % (relative), the mean power +{:.1f} % (the paper rounds to 2 digits) and the maximum joint "
+         "powers within {:.1f} %. With the women's N = 26 the maximum powers are ".format(
+             max(abs(r["rel_distance_pct"]) for r in rows if r["quantity"] in ("Table 10 f_k", "Table 10 f_c")),
+             [r for r in rows if r["quantity"] == "mean power"][0]["rel_distance_pct"],
+             max(abs(r["rel_distance_pct"]) for r in rows if r["quantity"] == "maximum joint power"))
+         + ", ".join(f"{j.upper()} {m['women']['max_joint_power_W'][RP][j]:.3f}" for j in JOINTS)
+         + f" W and the mean power {m['women']['mean_power_W'][RP]:.3f} W (reading {RP}).", ""]
+    return L
+
+
+def _candidates_section(m, pub):
+    """Every candidate definition of the fractions and powers."""
+    fe = m["fraction_candidate_max_error_pct_points"]
+    L = ["## All candidate definitions (men)", "",
+         "Fractions, percent (MCP / PIP / DIP) and the largest distance to Table 10 in percentage points:", "",
+         "| reading | candidate | definition | f_k | f_c | f_d | max distance (pp) |", "|---|---|---|---|---|---|---|"]
     for rd in noload.READINGS:
         for k, v in m["fraction_candidates"][rd].items():
             L.append(f"| {rd} | {k} | `{_c(FRACTION_DEFINITIONS[k])}` | "
@@ -712,14 +604,17 @@ def _report(m, rows, cmp, fwd_log, population, pub):
             L.append(f"| {rd} | {k} | `{_c(POWER_DEFINITIONS[k])}` | "
                      + " / ".join(f"{v[j]:.4f}" for j in JOINTS) + " (MCP / PIP / DIP) |")
     L.append("| paper | | | mean 1.3; max 1.24 / 1.94 / 0.86 |")
+    return L
 
-    # Table 9 population
-    L += ["", "## Table 9: the population", "",
-          "Per-subject omega max (reading B, `pi D N/10`) in `table9_subjects.csv`. omega max is linear in "
-          "N, so its mean over the subjects is the omega max of the mean N.", "",
-          "| group | subjects | cycles mean (paper) | cycles sd (paper) | min-max | "
-          "omega max mean +- sd MCP | PIP | DIP (rad/s) |",
-          "|---|---|---|---|---|---|---|---|"]
+
+def _population_section(population, m):
+    """Table 9 per group, men against women, the unit of Hasser's limits."""
+    L = ["", "## Table 9: the population", "",
+         "Per-subject omega max (reading B, `pi D N/10`) in `table9_subjects.csv`. omega max is linear in "
+         "N, so its mean over the subjects is the omega max of the mean N.", "",
+         "| group | subjects | cycles mean (paper) | cycles sd (paper) | min-max | "
+         "omega max mean +- sd MCP | PIP | DIP (rad/s) |",
+         "|---|---|---|---|---|---|---|---|"]
     for sex, p in population.items():
         L.append(f"| {sex} | {p['subjects']} | {p['cycles_mean']:.2f} ({p['paper']['cycles_mean']:g}) | "
                  f"{p['cycles_sd']:.3f} ({p['paper']['cycles_sd']:g}) | {p['cycles_min']:g}-{p['cycles_max']:g} | "
@@ -737,19 +632,21 @@ def _report(m, rows, cmp, fwd_log, population, pub):
              if w["no_significant_difference"] else
              f"p < {w['alpha']:g}: a significant difference, the paper's claim does not hold."), "",
           "### Unit of Hasser's limits", "", noload.HASSER_UNIT_NOTE, ""]
+    return L
 
-    # FMU vs CasADi
+
+def _fmu_inverse_section(m):
     fi = m["fmu_inverse_vs_casadi"]
-    L += ["", "## Inverse dynamics through the FMUs", "",
-          "The FingerInverseDynamics FMU is run by fmpy `simulate_fmu` with the motion law (theta, omega, "
-          f"domega of the three joints) as the input signal, on the same {SAMPLES}-sample grid per cycle as "
-          "the CasADi values. fmpy applies the inputs at t_k; in CS it then calls doStep(t_k, h) and records "
-          "the outputs at t_k + h, so the CS row k + 1 holds the outputs for the inputs of t_k (the model "
-          "has no states); in ME the row k is at t_k. The rows are aligned accordingly. Deviation = "
-          "max_t |y_FMU - y_CasADi| / max_t |y_CasADi| over the 15 outputs (tau, tau_k, tau_c, tau_d, P of "
-          "each joint), and the resulting fractions and powers:", "",
-          "| interface | reading | max relative deviation | fractions (pp) | max joint power (W) | mean power (W) |",
-          "|---|---|---|---|---|---|"]
+    L = ["", "## Inverse dynamics through the FMUs", "",
+         "The FingerInverseDynamics FMU is run by fmpy `simulate_fmu` with the motion law (theta, omega, "
+         f"domega of the three joints) as the input signal, on the same {SAMPLES}-sample grid per cycle as "
+         "the CasADi values. fmpy applies the inputs at t_k; in CS it then calls doStep(t_k, h) and records "
+         "the outputs at t_k + h, so the CS row k + 1 holds the outputs for the inputs of t_k (the model "
+         "has no states); in ME the row k is at t_k. The rows are aligned accordingly. Deviation = "
+         "max_t |y_FMU - y_CasADi| / max_t |y_CasADi| over the 15 outputs (tau, tau_k, tau_c, tau_d, P of "
+         "each joint), and the resulting fractions and powers:", "",
+         "| interface | reading | max relative deviation | fractions (pp) | max joint power (W) | mean power (W) |",
+         "|---|---|---|---|---|---|"]
     for label, v in fi["per_interface"].items():
         for rd, dev in v.items():
             d = fi["derived_abs_deviation"][label][rd]
@@ -758,19 +655,21 @@ def _report(m, rows, cmp, fwd_log, population, pub):
     L += ["", f"Largest deviation over all interfaces and both readings: {fi['max_rel_deviation']:.2e} (relative)"
           + (": the FMUs' generated C and the CasADi virtual machine give bit-identical results on this grid."
              if fi["max_rel_deviation"] == 0 else "."), ""]
+    return L
 
-    # forward check
+
+def _forward_section(m, fwd_log):
     fc = m["forward_check"]
-    L += ["## Forward check: the torques drive the FingerDynamics FMU back onto the motion law", "",
-          "The torques of the FingerInverseDynamics FMU (ME run of the same FMI version) are fed to the "
-          f"FingerDynamics FMU in Co-Simulation ({fc['cs_integrator']}, cs_rtol default 1e-10) through fmpy, "
-          "starting from the extended finger at rest (the start of the law), over one cycle. The FMU holds "
-          "each input over the communication step, so the torque fed for the step [t_k, t_k + h] is the one "
-          "at mid-step, tau(t_k + h/2) (a midpoint rule, second order in h): the odd samples of the inverse "
-          f"grid with h = T/{FORWARD_STEPS}. Max |theta_FMU - theta_law| per joint (rad):", "",
-          "| reading | FMU | h (ms) | MCP | PIP | DIP | max rate error (rad/s) | coarse h = T/200: max | "
-          "left-point hold tau(t_k): max |",
-          "|---|---|---|---|---|---|---|---|---|"]
+    L = ["## Forward check: the torques drive the FingerDynamics FMU back onto the motion law", "",
+         "The torques of the FingerInverseDynamics FMU (ME run of the same FMI version) are fed to the "
+         f"FingerDynamics FMU in Co-Simulation ({fc['cs_integrator']}, cs_rtol default 1e-10) through fmpy, "
+         "starting from the extended finger at rest (the start of the law), over one cycle. The FMU holds "
+         "each input over the communication step, so the torque fed for the step [t_k, t_k + h] is the one "
+         "at mid-step, tau(t_k + h/2) (a midpoint rule, second order in h): the odd samples of the inverse "
+         f"grid with h = T/{FORWARD_STEPS}. Max |theta_FMU - theta_law| per joint (rad):", "",
+         "| reading | FMU | h (ms) | MCP | PIP | DIP | max rate error (rad/s) | coarse h = T/200: max | "
+         "left-point hold tau(t_k): max |",
+         "|---|---|---|---|---|---|---|---|---|"]
     for rd in noload.READINGS:
         for label, v in fc["variants"][rd].items():
             mp = v["midpoint"]
@@ -796,28 +695,46 @@ def _report(m, rows, cmp, fwd_log, population, pub):
               "can land just above it. The FMU only warns; the result is unaffected.", ""]
     else:
         L += ["The FMUs logged no message during the forward runs reported above.", ""]
+    return L
+
+
+def _model_exchange_section(m):
+    """Why the forward check runs in Co-Simulation."""
+    fc = m["forward_check"]
     me = fc["model_exchange_side_check"]
     runs = "; ".join(f"{k}: " + (f"max error {v['max_abs_error_rad']:.1e} rad" if v["ok"] else
                                  f"CVode fails ({_c(v['error'])})") for k, v in me["signal_runs"].items())
-    L += ["Why Co-Simulation: run in Model Exchange by fmpy's CVode driver, the FingerDynamics FMU (FMI 3) "
-          "agrees with its own CS to {:.1e} rad over 0.2 s under constant torques, so the ME equations are "
-          "right; but with the time-varying torque signal of reading A it gives {}. fmpy sets continuous "
-          "inputs only at the output instants and does not reset CVode there (which, in CV_NORMAL mode, has "
-          "usually stepped past the instant already): the stiff model sees a staircase of torques applied "
-          "late, and at tight tolerances CVode's error test presumably fails at these unannounced jumps. It is "
-          "a limitation of the importer's input handling, not of the FMU.".format(
-              me["constant_torque_me_vs_cs_max_abs_rad"], runs), ""]
-    L += ["## Figures", "",
-          "- `fig6_muscle_torques.png`: C_m1..3 over one cycle, reading A and B, with Hasser's limits and "
-          "the share of each limit in the legend (Fig. 6 of the paper)",
-          "- `fig_hasser_limits.png`: torque peaks against Hasser's limits (log scale)",
-          "- `fig_torque_parts.png`: C_m, C_k, C_c, C_d per joint, both readings",
-          "- `fig_joint_powers.png`: P_j and their sum, with the paper's maxima and 1.3 W",
-          "- `fig_motion_law.png`: angles and rates of the law, both readings, with Table 9's omega max",
-          "- `fig_forward_check.png`: |theta_FMU - theta_law| over the cycle, FMI 2 and FMI 3 CS", "",
-          "## Data", "",
-          "`inverse_dynamics_men_reading_A.csv`, `inverse_dynamics_men_reading_B.csv` (CasADi, SI: law and "
-          "all torques and powers), `forward_check_reading_A.csv`, `forward_check_reading_B.csv`, "
-          "`table9_subjects.csv`, `comparison.csv` (the table above), `metrics.json`.", "",
-          f"Runtime: {m['runtime_s']:.1f} s.", ""]
-    return "\n".join(L)
+    L = ["Why Co-Simulation: run in Model Exchange by fmpy's CVode driver, the FingerDynamics FMU (FMI 3) "
+         "agrees with its own CS to {:.1e} rad over 0.2 s under constant torques, so the ME equations are "
+         "right; but with the time-varying torque signal of reading A it gives {}. fmpy sets continuous "
+         "inputs only at the output instants and does not reset CVode there (which, in CV_NORMAL mode, has "
+         "usually stepped past the instant already): the stiff model sees a staircase of torques applied "
+         "late, and at tight tolerances CVode's error test presumably fails at these unannounced jumps. It is "
+         "a limitation of the importer's input handling, not of the FMU.".format(
+             me["constant_torque_me_vs_cs_max_abs_rad"], runs), ""]
+    return L
+
+
+def _files_section(m):
+    L = ["## Figures", "",
+         "- `fig6_muscle_torques.png`: C_m1..3 over one cycle, reading A and B, with Hasser's limits and "
+         "the share of each limit in the legend (Fig. 6 of the paper)",
+         "- `fig_hasser_limits.png`: torque peaks against Hasser's limits (log scale)",
+         "- `fig_torque_parts.png`: C_m, C_k, C_c, C_d per joint, both readings",
+         "- `fig_joint_powers.png`: P_j and their sum, with the paper's maxima and 1.3 W",
+         "- `fig_motion_law.png`: angles and rates of the law, both readings, with Table 9's omega max",
+         "- `fig_forward_check.png`: |theta_FMU - theta_law| over the cycle, FMI 2 and FMI 3 CS", "",
+         "## Data", "",
+         "`inverse_dynamics_men_reading_A.csv`, `inverse_dynamics_men_reading_B.csv` (CasADi, SI: law and "
+         "all torques and powers), `forward_check_reading_A.csv`, `forward_check_reading_B.csv`, "
+         "`table9_subjects.csv`, `comparison.csv` (the table above), `metrics.json`.", "",
+         f"Runtime: {m['runtime_s']:.1f} s.", ""]
+    return L
+
+
+def _report(m, rows, fwd_log, population, pub, sensitivity):
+    return "\n".join(_intro_section(m, pub) + _definitions_section(m, rows)
+                     + _distances_section(m, rows, sensitivity) + _within_5_section(m, rows)
+                     + _candidates_section(m, pub) + _population_section(population, m)
+                     + _fmu_inverse_section(m) + _forward_section(m, fwd_log) + _model_exchange_section(m)
+                     + _files_section(m))

@@ -277,7 +277,7 @@ def _not_yet_thin(name):
 
 @pytest.mark.parametrize("study", [
     # group a
-    _not_yet_thin("finger_dynamics"),
+    "finger_dynamics",
     "hand_kinematics",
     "linkage_kinematics",
     # ---

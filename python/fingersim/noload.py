@@ -62,7 +62,8 @@ from .errors import UserError
 __all__ = ["RANGES_DEG", "READINGS", "angular_frequency", "period", "motion_law", "motion_signal", "omega_max",
            "table9", "inverse_dynamics_along_law", "fraction_candidates", "power_candidates",
            "published", "compare_with_paper", "torque_peaks", "CYCLES_MEN", "CYCLES_WOMEN", "ReadingError",
-           "sex_difference", "TABLE9_PRINTED", "HASSER_UNIT_ASSUMED", "HASSER_UNIT_NOTE"]
+           "sex_difference", "TABLE9_PRINTED", "HASSER_UNIT_ASSUMED", "HASSER_UNIT_NOTE",
+           "TABLE9_FREQ_HZ", "table9_population", "reading_per_number", "TEST_DURATION"]
 
 #: flexion ranges of the index finger in the no-load test (Section 6), deg
 RANGES_DEG = {"mcp": 85.0, "pip": 105.0, "dip": 70.0}
@@ -180,6 +181,91 @@ def table9():
             om = omega_max(n, rd)
             out[sex][rd] = {j: {"model": om[j], "paper": pub["omega_max_" + sex][j],
                                 "error": om[j] - pub["omega_max_" + sex][j]} for j in JOINTS}
+    return out
+
+
+#: the average frequencies Table 9 prints (Hz)
+TABLE9_FREQ_HZ = {"men": 2.61, "women": 2.6}
+
+
+def table9_population(reading_for_statistics: str = "B") -> tuple[list[dict], dict]:
+    """The Table 9 population: omega max of every subject, and the statistics of each sex.
+
+    Parameters
+    ----------
+    reading_for_statistics : {'A', 'B'}
+        The reading of t1 whose omega max enters the population statistics
+        (B reproduces Table 9).
+
+    Returns
+    -------
+    subjects : list of dict
+        One row per subject of ``data/noload_cycles.csv``: ``sex`` ('men',
+        'women'), ``subject``, ``cycles_in_10_s``, ``freq_Hz`` and
+        ``omega_max_<joint>_<reading>_rad_s`` for both readings.
+    population : dict
+        ``{'men' | 'women': {...}}``: number of subjects, mean, sample
+        standard deviation (ddof = 1), min and max of the cycle counts, the
+        mean frequency, the mean and standard deviation of omega max per
+        joint (rad/s), and the printed values under ``'paper'``.
+    """
+    _check_reading(reading_for_statistics)
+    pub = published()
+    subjects = read_table("noload_cycles")
+    rows, population = [], {}
+    for sex, code in (("men", "M"), ("women", "F")):
+        mine = [s for s in subjects if s["sex"] == code]
+        n = np.array([s["cycles_in_10_s"] for s in mine], dtype=float)
+        om = {j: np.array([omega_max(x, reading_for_statistics)[j] for x in n]) for j in JOINTS}
+        for s in mine:
+            row = {"sex": sex, "subject": s["subject"], "cycles_in_10_s": float(s["cycles_in_10_s"]),
+                   "freq_Hz": s["cycles_in_10_s"] / TEST_DURATION}
+            for rd in READINGS:
+                o = omega_max(s["cycles_in_10_s"], rd)
+                row.update({f"omega_max_{j}_{rd}_rad_s": o[j] for j in JOINTS})
+            rows.append(row)
+        population[sex] = {
+            "subjects": int(len(n)), "cycles_mean": float(n.mean()), "cycles_sd": float(n.std(ddof=1)),
+            "cycles_min": float(n.min()), "cycles_max": float(n.max()),
+            "freq_Hz_mean": float(n.mean() / TEST_DURATION),
+            "omega_max_mean_rad_s": {j: float(om[j].mean()) for j in JOINTS},
+            "omega_max_sd_rad_s": {j: float(om[j].std(ddof=1)) for j in JOINTS},
+            "paper": {"cycles_mean": pub[f"mean_cycles_{sex}"][""], "cycles_sd": pub[f"sd_cycles_{sex}"][""],
+                      "freq_Hz": TABLE9_FREQ_HZ[sex]}}
+    return rows, population
+
+
+def reading_per_number(t9: dict | None = None, comparison: dict | None = None) -> dict[str, str]:
+    """Which reading of t1 reproduces each published number, decided by the distances.
+
+    Parameters
+    ----------
+    t9 : dict, optional
+        :func:`table9` (computed if not given).
+    comparison : dict, optional
+        :func:`compare_with_paper` (computed for the men if not given).
+
+    Returns
+    -------
+    dict
+        ``table9_omega_max``, ``table10_fractions``, ``mean_power``,
+        ``max_joint_power`` -> ``'A'`` or ``'B'``: the reading with the
+        smaller largest distance (for the fractions and powers, each
+        reading's closest candidate definition).
+    """
+    t9 = table9() if t9 is None else t9
+    cmp = compare_with_paper() if comparison is None else comparison
+    best = cmp["best"]
+    out = {}
+    om_err = {rd: max(abs(t9[s][rd][j]["error"]) for s in ("men", "women") for j in JOINTS) for rd in READINGS}
+    out["table9_omega_max"] = min(om_err, key=om_err.get)
+    fr_err = {rd: cmp[rd]["fractions"][best[rd]["fractions"]]["max_abs_error_pct_points"] for rd in READINGS}
+    out["table10_fractions"] = min(fr_err, key=fr_err.get)
+    pm_err = {rd: abs(cmp[rd]["power_mean"][best[rd]["power_mean"]]["error"]) for rd in READINGS}
+    out["mean_power"] = min(pm_err, key=pm_err.get)
+    px_err = {rd: max(abs(v["error"]) for v in cmp[rd]["power_max"][best[rd]["power_max"]].values())
+              for rd in READINGS}
+    out["max_joint_power"] = min(px_err, key=px_err.get)
     return out
 
 
