@@ -18,11 +18,11 @@ man's and woman's fingers (the linkage scaled by
 
 The controller FMUs are built by the study with
 :func:`fingersim.export.fmu.builder.build_fmu` into ``<out_dir>/fmu``. The
-co-simulation is checked against a monolithic simulation of the same plant
-(CasADi CVODES integration of the DCMotor equations and the crank angle,
-the linkage's kinematics solved at each sample) with the same discrete
-controller in Python (:class:`fingersim.control.ControllerRuntime`), for
-communication steps Ts, Ts/2, Ts/4, Ts/8 (the controller samples every Ts).
+co-simulation is checked against a monolithic simulation of the same loop
+(the model definitions of the FMUs composed into one model by
+:func:`fingersim.loops.prosthetic_loop`, integrated by CVODES with the
+linkage's position solved inside each step), for communication steps
+Ts, Ts/2, Ts/4, Ts/8 (the controller samples every Ts).
 
 Writes ``report.md``, ``metrics.json``, CSVs and PNG figures to the output
 folder. Run with ``fingersim study prosthetic_velocity_control``.
@@ -33,17 +33,17 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
 from fingersim import control as fc
 from fingersim import designs as presets
+from fingersim import loops
 from fingersim.anthropometry import LINKAGE_DESIGN_LENGTH_MM, linkage_scale
 from fingersim.cosim import System
 from fingersim.disturbance import decay, insert_additive, pulse_times, pulse_train
 from fingersim.export.fmu.builder import build_fmu
 from fingersim.fmurun import fmu_path
-from fingersim.models import dcmotor, linkage
+from fingersim.models import linkage, sources
 from fingersim.results import write_csv as _write_csv
 from fingersim.runner import StudyResult
 
@@ -241,68 +241,33 @@ def at_samples(res, h=TS):
 
 
 # ------------------------------------------------------------------ monolithic reference
-class Monolithic:
-    """The same plant integrated as one system by CasADi, with the controller in Python.
+def monolithic(design, profile, stop, scale=1.0):
+    """The same loop simulated as one model (:func:`fingersim.loops.prosthetic_loop`) at the samples.
 
-    States ``(current, omega_motor, angle)`` of the DCMotor definition plus the
-    crank angle with ``d alpha / dt = -omega`` (the sign coupling, exact),
-    integrated by CVODES over each sample period with the held voltage; the
-    linkage's tip speed V3 (and J3) comes from the UnderactuatedFinger
-    definition at each sample (its position problem solved by Newton,
-    warm-started). At sample k: ``c_k = ControllerRuntime.step(r_k, V3_k, alpha_k)``,
-    applied over [k Ts, (k+1) Ts).
+    The DCMotor, sign, UnderactuatedFinger and controller definitions the FMUs
+    are generated from, composed by :func:`fingersim.compose.compose` with the
+    zero-order hold between the controller and the motor, integrated by CVODES
+    (rtol 1e-12) with the linkage's position solved by Newton inside each
+    step. Returns ``time, reference, V3, command, alpha, crank_rate, current``
+    (command: the one computed at each sample and held until the next).
     """
-
-    def __init__(self, scale=1.0, rtol=1e-12, atol=1e-14):
-        motor = dcmotor.build()
-        f = motor.functions()
-        x = ca.SX.sym("x", 3)
-        alpha = ca.SX.sym("alpha")
-        v = ca.SX.sym("v")
-        p = ca.DM(motor.defaults()["p"])
-        z0, xd0 = ca.DM.zeros(0, 1), ca.DM.zeros(0, 1)
-        u = ca.vertcat(v, 0.0)
-        xdot = f["ode"](0.0, x, u, p, z0, xd0)
-        omega = f["out"](0.0, x, u, p, z0, xd0)[[o.name for o in motor.outputs].index("omega")]
-        self._omega = ca.Function("omega", [x], [omega])
-        dae = {"x": ca.vertcat(x, alpha), "p": v, "ode": ca.vertcat(xdot, -omega)}
-        self._F = ca.integrator("plant", "cvodes", dae, 0.0, TS, {"abstol": atol, "reltol": rtol})
-        self.finger = fc.Linearizer(linkage.build(scale=scale))
-        self._out = [o.name for o in self.finger.model.outputs]
-
-    def tip(self, alpha, crank_rate, z=None):
-        lin = self.finger
-        _, y, z = lin.evaluate(np.array([alpha]), np.array([crank_rate, 0.0, 0.0, 0.0]), lin.p_default, z_guess=z)
-        return y[self._out.index("V3")], z
-
-    def run(self, design, profile, stop):
-        n = int(round(stop / TS))
-        rt = design.runtime()
-        X = np.array([0.0, 0.0, 0.0, ALPHA_START])
-        z = None
-        rows = []
-        for k in range(n + 1):
-            t = k * TS
-            w = float(self._omega(X[:3]))
-            v3, z = self.tip(X[3], -w, z)
-            r = profile(t)
-            c = float(rt.step(r, v3, X[3] if design.scheduled else None)[0])
-            rows.append((t, r, v3, c, X[3], -w, X[0]))
-            if k < n:
-                X = np.array(self._F(x0=X, p=c)["xf"]).ravel()
-        names = ["time", "reference", "V3", "command", "alpha", "crank_rate", "current"]
-        return {k: np.array([row[i] for row in rows]) for i, k in enumerate(names)}
+    ref = sources.approach_profile(v_approach=profile.v_approach, v_contact=profile.v_contact,
+                                   t_ramp=profile.t_ramp, t1=profile.t1, t_transition=profile.t_transition)
+    res = loops.simulate_at_samples(loops.prosthetic_loop(design, scale, reference=ref, alpha_start=ALPHA_START),
+                                    stop)
+    cols = {"time": "time", "reference": "ref_r", "V3": "finger_V3", "command": "ctrl_command",
+            "alpha": "finger_alpha", "crank_rate": "sign_y", "current": "motor_current"}
+    return {k: np.asarray(res[c]) for k, c in cols.items()}
 
 
-def convergence(fmu_dir, design, controller_fmu, scale=1.0, divisors=CONVERGENCE_DIVISORS, version=2,
-                monolithic=None):
+def convergence(fmu_dir, design, controller_fmu, scale=1.0, divisors=CONVERGENCE_DIVISORS, version=2):
     """Co-simulation at h = Ts / m against the monolithic simulation on the short profile.
 
     Returns rows ``{h, V3, alpha, command}``: the largest differences at the
     sample instants (m/s, rad, V), and the monolithic result.
     """
     prof = Profile(t1=CONVERGENCE_T1, t_planned_contact=CONVERGENCE_STOP)
-    mono = (monolithic or Monolithic(scale)).run(design, prof, CONVERGENCE_STOP)
+    mono = monolithic(design, prof, CONVERGENCE_STOP, scale)
     rows = []
     for m in divisors:
         h = TS / m
@@ -643,9 +608,8 @@ def main(out_dir, fmu_dir="fmu"):
 
     # co-simulation vs monolithic
     conv, conv_extra = {}, {}
-    mono = Monolithic(1.0)
     for dkey in ("fixed", "scheduled_paper"):
-        rows, mres = convergence(fmu_dir, designs[dkey], fmus[(dkey, 2)], 1.0, monolithic=mono)
+        rows, mres = convergence(fmu_dir, designs[dkey], fmus[(dkey, 2)], 1.0)
         conv[dkey] = rows
         # without the DAC hold the controller FMU's command changes at t_k + h: another controller timing
         prof_c = Profile(t1=CONVERGENCE_T1, t_planned_contact=CONVERGENCE_STOP)
@@ -860,9 +824,10 @@ def _report(M, designs):
           "stroke, or a faster (higher-gain) loop with less margin; for this linkage a single mid-stroke "
           "design is adequate.", "",
           "## Co-simulation against a monolithic simulation", "",
-          "The same plant integrated as one system by CasADi (CVODES, rtol 1e-12: DCMotor equations and "
-          "d alpha/dt = -omega exactly coupled; V3 from the UnderactuatedFinger definition solved at each "
-          "sample) with the same controller in Python (`ControllerRuntime`), against the co-simulation at "
+          "The same loop as one model: the DCMotor, sign, UnderactuatedFinger and controller definitions "
+          "the FMUs are generated from, composed by `fingersim.compose` with a sample-and-hold between "
+          "the controller and the motor (`fingersim.loops.prosthetic_loop`), integrated by CVODES (rtol "
+          "1e-12, the linkage's position solved by Newton inside each step), against the co-simulation at "
           "communication steps h = Ts/m (the controller FMU samples at Ts = 1 ms; a zero-order-hold block "
           "keeps its command over each sample period). Short profile: ramp, approach, transition at "
           f"{CONVERGENCE_T1} s, run to {CONVERGENCE_STOP} s, paper-size finger. Largest differences at the "

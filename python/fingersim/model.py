@@ -447,6 +447,35 @@ class Model:
     def output_expr(self, name):
         return self._outputs[name]
 
+    def substitute(self, old: ca.SX, new: ca.SX) -> None:
+        """Replace the symbols ``old`` by the expressions ``new`` in every expression of the model.
+
+        Derivatives, start values, outputs, residuals, linear systems, sample
+        updates, assertions and branch indicators; the variables themselves are
+        unchanged. :func:`fingersim.compose.compose` uses it to close the
+        connections of a composition once every component is in.
+
+        Parameters
+        ----------
+        old : casadi.SX
+            Column vector of symbols.
+        new : casadi.SX
+            Column vector of expressions, one per symbol of ``old``.
+        """
+        if old.shape[0] == 0:
+            return
+
+        def sub(e):
+            return ca.substitute(ca.SX(e), old, new)
+        for d in (self._der, self._x0, self._outputs, self._update):
+            for k in d:
+                d[k] = sub(d[k])
+        self.residuals = [(sub(e), desc) for e, desc in self.residuals]
+        self.linear_systems = [LinearSystem(ls.names, sub(ls.A), sub(ls.b), ls.description)
+                               for ls in self.linear_systems]
+        self.assertions = [Assertion(sub(a.condition), a.message) for a in self.assertions]
+        self.branches = [(sub(b), desc) for b, desc in self.branches]
+
     # ----------------------------------------------------------- expressions
     def substitute_linear(self, exprs, blocks=False):
         """Replace every linear unknown in ``exprs`` by its solve ``A \\ b``.

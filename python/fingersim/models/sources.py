@@ -15,7 +15,7 @@ import casadi as ca
 
 from ..model import Model
 
-__all__ = ["constant_source", "step_source", "noload_motion_law", "approach_profile", "sample_delay", "NOLOAD_RANGE_DEG", "NOLOAD_CYCLES_PER_10S"]
+__all__ = ["constant_source", "step_source", "noload_motion_law", "approach_profile", "sample_delay", "gain", "NOLOAD_RANGE_DEG", "NOLOAD_CYCLES_PER_10S"]
 
 #: flexion ranges of the no-load test (Chen Chen et al. 2013, Section 6), deg: MCP, PIP, DIP
 NOLOAD_RANGE_DEG = (85.0, 105.0, 70.0)
@@ -150,4 +150,25 @@ def sample_delay(period, name="SampleDelay", unit="1", description="delayed sign
     x = m.add_discrete_state("held", 0.0, unit, "the input at the previous sample")
     m.set_update("held", u)
     m.add_output("y", x, unit, f"{description}, one sample late")
+    return m.validate()
+
+
+def gain(k, name="Gain", unit="1", description="scaled signal"):
+    """A static gain ``y = k u`` (``k`` a parameter; same unit in and out).
+
+    Parameters
+    ----------
+    k : float
+        The gain.
+    name : str
+        Model name.
+    unit : str
+        Unit of the input and the output.
+    description : str
+        What the output is.
+    """
+    m = Model(name, f"Static gain y = k u (k = {k:g})", documentation=gain.__doc__)
+    kk = m.add_parameter("k", float(k), "1", "gain")
+    u = m.add_input("u", 0.0, unit, f"input of the gain ({description})")
+    m.add_output("y", kk * u, unit, description)
     return m.validate()
