@@ -5,7 +5,8 @@ monolithic simulation, and the controller FMUs against the Python controller.
 (b) the study runs into a temporary folder and every case meets the numbers the report claims,
     read from metrics.json and recomputed here from the case CSVs;
 (c) the co-simulation (FMUs, communication step h = Ts/m, controller sampled every Ts) agrees with a
-    monolithic CasADi simulation of the same plant with the same Python controller within
+    monolithic simulation of the same loop composed from the model definitions (tests/test_loops.py
+    checks that one against a hand-written loop with the Python controller) within
     the a-priori coupling bound h/2 * (total variation of the crank rate), and the difference
     shrinks in proportion to h;
 (d) the controller FMUs (fixed, scheduled; FMI 2 and 3; and the shipped VelocityController)
@@ -216,18 +217,6 @@ def test_cosim_agrees_with_monolithic_and_the_difference_shrinks_with_h(mod, stu
     # the study's own table says the same
     assert [r["alpha"] for r in m["cosim_vs_monolithic"][key]] == pytest.approx([r["alpha"] for r in rows],
                                                                                 rel=1e-6)
-
-
-def test_monolithic_plant_is_the_model(mod):
-    """The monolithic V3 is |J3(alpha)| times the crank rate, and the motor reaches its DC gain."""
-    mono = mod.Monolithic(1.0)
-    v3, _ = mono.tip(1.2, -0.3)
-    assert v3 == pytest.approx(0.3 * presets.tip_speed_gain(1.2), rel=1e-10)
-    x = np.zeros(4)
-    for _ in range(200):                       # 0.2 s at 1 V: the motor settles (tau_m = 4.4 ms)
-        x = np.array(mono._F(x0=x, p=1.0)["xf"]).ravel()
-    R, kt, b, ratio = 7.5, 5e-3, 8e-8, 256.0
-    assert float(mono._omega(x[:3])) == pytest.approx(kt / (kt ** 2 + R * b) / ratio, rel=1e-8)
 
 
 # ------------------------------------------------------------------ (d) FMU vs Python commands

@@ -282,7 +282,7 @@ def _not_yet_thin(name):
     "linkage_kinematics",
     # ---
     "fmu_benchmark",
-    _not_yet_thin("prosthetic_grasp"),
+    "prosthetic_grasp",
     # ---
     # group b
     "exoskeleton_velocity_control",
