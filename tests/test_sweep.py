@@ -170,6 +170,37 @@ def test_a_failing_task_keeps_the_finished_ones(fmu_dir, tmp_path):
     assert len(_rows(tmp_path / "f" / "results.csv")) == 2
 
 
+def test_batches_on_a_cluster_give_the_serial_rows_and_keep_finished_tasks(fmu_dir, tmp_path):
+    """Several tasks per dask task: the same rows as serially; a failing task in a batch keeps the
+    tasks before it in its batch and the other batches' tasks, and names the task that failed."""
+    fn, tasks, fmus = _task(fmu_dir, tmp_path)
+    a = sweep.run_sweep(fn, tasks, tmp_path / "a", fmus=fmus, scheduler="serial")
+    bad = [{"L2": 0.05}, {"L2": 0.0505}, {"L2": 0.07}, {"L2": 0.051}, {"L2": 0.0515}]
+    fbad = functools.partial(sweep.fmu_grid_task, stop_time=0.1, step=1e-3, outputs=["V3"], series=False)
+    with sweep.session(None, 2) as client:
+        b = sweep.run_sweep(fn, tasks, tmp_path / "b", fmus=fmus, scheduler=client, batch=4)
+        with pytest.raises(sweep.ComputationError, match=r"task L2=0\.07 failed: FMUError: .*EnterInitialization"):
+            sweep.run_sweep(fbad, bad, tmp_path / "f", fmus={"fmu": _fmu(fmu_dir, "UnderactuatedFinger")},
+                            scheduler=client, batch=3)
+    assert b.computed == 6
+    assert _rows(tmp_path / "a" / "results.csv") == _rows(tmp_path / "b" / "results.csv")
+    kept = {r["task"] for r in _rows_dicts(tmp_path / "f" / "results.csv")}
+    # batch 1 = the first three (two finished before L2 = 0.07), batch 2 = the last two
+    assert {"L2=0.05", "L2=0.0505"} <= kept and "L2=0.07" not in kept
+
+
+@pytest.mark.parametrize("batch", [0, -1, 2.5, True])
+def test_a_bad_batch_size_is_refused(fmu_dir, tmp_path, batch):
+    fn, tasks, fmus = _task(fmu_dir, tmp_path)
+    with pytest.raises(UserError, match="batch must be a whole number"):
+        sweep.run_sweep(fn, tasks, tmp_path / "x", fmus=fmus, scheduler="serial", batch=batch)
+
+
+def _rows_dicts(path):
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
 # ----------------------------------------------------------------------------- kill and resume
 #: twelve tasks of about 0.1 million steps each: long enough that a sweep can be cut short after
 #: its first rows (with faster FMUs, 24000 steps let the cluster finish before the interrupt)

@@ -251,7 +251,7 @@ def cmd_sweep(args):
                              outputs=list(args.output) if args.output else None, start_values=fixed,
                              series=not args.no_series)
     res = sweep.run_sweep(task, sweep.grid(**axes), args.out, fmus={"fmu": args.fmu}, scheduler=args.scheduler,
-                          workers=args.workers, restart=args.restart)
+                          workers=args.workers, restart=args.restart, batch=args.batch)
     _sweep_summary("grid", res)
     return 0
 
@@ -409,6 +409,8 @@ def parser():
                      help="DIN 33402-2 percentiles of the hands (default 5,25,50,75,95)")
     pop.add_argument("--subjects-per-sex", type=int, help="only the first subjects of Table 9 per sex")
     pop.add_argument("--fmi", type=int, choices=(2, 3), default=3, help="FMI version of the FMUs (default 3)")
+    g.add_argument("--batch", type=int, help="tasks per dask task on a cluster (default: about "
+                                             f"{sweep.BATCHES_PER_WORKER} batches per worker)")
     for q in (g, pop):
         q.add_argument("--out", required=True, help="the sweep's folder (rerun into it to resume)")
         q.add_argument("--scheduler", default=None,

@@ -254,6 +254,26 @@ def _execute(fn, params, names, digests, *blobs):
     return res, cpu, wall, worker
 
 
+def _execute_batch(fn, batch, names, digests, *blobs):
+    """Run several tasks in one dask task: ``(finished, failure)``.
+
+    ``finished`` lists ``(id, (result, cpu s, wall s, worker))`` of the tasks
+    that completed, in order; ``failure`` is None or ``(id, text)`` of the
+    first that raised (the rest of the batch is not run).
+    """
+    done = []
+    for tid, params in batch:
+        try:
+            done.append((tid, _execute(fn, params, names, digests, *blobs)))
+        except Exception as e:
+            return done, (tid, f"{type(e).__name__}: {e}")
+    return done, None
+
+
+#: a cluster sweep sends about this many batches of tasks to each worker (see ``batch`` of run_sweep)
+BATCHES_PER_WORKER = 8
+
+
 # ============================================================================ the folder
 def _fmt(v):
     if isinstance(v, bool):
@@ -499,7 +519,7 @@ def session(scheduler=None, workers=None):
 
 
 def run_sweep(fn, tasks, out_dir, *, fmus=None, scheduler=None, workers=None, progress=None,
-              restart=False):
+              restart=False, batch=None):
     """Run the tasks, writing each result as it finishes; reuse what the folder holds.
 
     Parameters
@@ -525,6 +545,12 @@ def run_sweep(fn, tasks, out_dir, *, fmus=None, scheduler=None, workers=None, pr
         Show a progress bar (default: only when stderr is a terminal).
     restart : bool
         Discard what the folder holds instead of resuming.
+    batch : int, optional
+        Tasks per dask task on a cluster (each one's result is still written
+        as its batch returns). Default: the pending tasks over
+        ``BATCHES_PER_WORKER`` times the workers, at least 1; short tasks then
+        do not pay the scheduler's cost per task (about 15 ms of CPU per dask
+        task on a LocalCluster of this machine).
 
     Returns
     -------
@@ -535,6 +561,8 @@ def run_sweep(fn, tasks, out_dir, *, fmus=None, scheduler=None, workers=None, pr
     SweepMismatchError, SchedulerError, ComputationError
     """
     t_start = time.perf_counter()
+    if batch is not None and (not isinstance(batch, int) or isinstance(batch, bool) or batch < 1):
+        raise UserError(f"batch must be a whole number of tasks >= 1, not {batch!r}")
     tasks = [{k: _scalar(v, f"parameter {k!r}") for k, v in dict(t).items()} for t in tasks]
     if not tasks:
         raise UserError("the sweep has no tasks")
@@ -574,34 +602,39 @@ def run_sweep(fn, tasks, out_dir, *, fmus=None, scheduler=None, workers=None, pr
                 if bar is not None:
                     bar.update(1)
         elif pending:
-            nworkers = _run_distributed(fn, pending, names, dig, blobs, store, scheduler, workers, bar)
+            nworkers = _run_distributed(fn, pending, names, dig, blobs, store, scheduler, workers, bar, batch)
     finally:
         if bar is not None:
             bar.close()
     return SweepResult(store, ids, len(pending), time.perf_counter() - t_start, used, nworkers)
 
 
-def _run_distributed(fn, pending, names, dig, blobs, store, scheduler, workers, bar):
+def _run_distributed(fn, pending, names, dig, blobs, store, scheduler, workers, bar, batch):
     # deferred: see _client
     from distributed import as_completed
     client, cluster, n, owned = _client(scheduler, workers)
     try:
+        size = batch or max(1, len(pending) // (BATCHES_PER_WORKER * max(n, 1)))
         shipped = [client.scatter(blobs[nm], broadcast=True) for nm in names]
         futures = {}
-        for tid, params in pending:
-            f = client.submit(_execute, fn, params, names, dig, *shipped, pure=False)
-            futures[f] = tid
+        for k in range(0, len(pending), size):
+            part = pending[k:k + size]
+            futures[client.submit(_execute_batch, fn, part, names, dig, *shipped, pure=False)] = part
         for fut in as_completed(list(futures)):
-            tid = futures[fut]
             try:
-                out = fut.result()
+                done, failure = fut.result()
             except Exception as e:
                 for other in futures:
                     other.cancel()
-                raise ComputationError(f"task {tid} failed: {type(e).__name__}: {e}") from e
-            store.add(tid, *out)
-            if bar is not None:
-                bar.update(1)
+                raise ComputationError(f"task {futures[fut][0][0]} failed: {type(e).__name__}: {e}") from e
+            for tid, out in done:
+                store.add(tid, *out)
+                if bar is not None:
+                    bar.update(1)
+            if failure is not None:
+                for other in futures:
+                    other.cancel()
+                raise ComputationError(f"task {failure[0]} failed: {failure[1]}")
     finally:
         if owned:
             client.close()
