@@ -202,9 +202,12 @@ def _rows_dicts(path):
 
 
 # ----------------------------------------------------------------------------- kill and resume
-#: twelve tasks of about 0.1 million steps each: long enough that a sweep can be cut short after
-#: its first rows (with faster FMUs, 24000 steps let the cluster finish before the interrupt)
-GRID = ["--param", "omega=-0.40:-0.36:12", "--stop", "2.4", "--step", "2.5e-5", "--output", "V3",
+#: N tasks of about 0.1 million steps each: long enough that a sweep can be cut short after its
+#: first rows (with faster FMUs, 24000 steps let the cluster finish before the interrupt; with 12
+#: tasks a loaded machine once let the workers finish while the starved main process had written
+#: only its first rows, so the interrupt came after the end)
+N = 24
+GRID = ["--param", f"omega=-0.40:-0.36:{N}", "--stop", "2.4", "--step", "2.5e-5", "--output", "V3",
         "--output", "alpha"]
 
 
@@ -237,7 +240,7 @@ def reference_grid(fmu_dir, tmp_path_factory):
     out = tmp_path_factory.mktemp("ref") / "ref"
     p = _cli("sweep", "grid", _fmu(fmu_dir, "UnderactuatedFinger"), *GRID, "--out", out, "--scheduler", "serial")
     assert p.returncode == 0, p.stderr
-    assert _summary(p.stderr) == (12, 12, 0)
+    assert _summary(p.stderr) == (N, N, 0)
     return out
 
 
@@ -251,10 +254,10 @@ def test_killed_sweep_resumes_without_recomputing(fmu_dir, tmp_path, reference_g
         proc.kill()
         proc.wait(30)
     done = len(_rows(out / "results.csv"))
-    assert 3 <= done < 12, f"{done} tasks were written before the kill: the test needs a sweep cut short"
+    assert 3 <= done < N, f"{done} tasks were written before the kill: the test needs a sweep cut short"
     p = _cli("sweep", "grid", _fmu(fmu_dir, "UnderactuatedFinger"), *GRID, "--out", out, "--scheduler", "serial")
     assert p.returncode == 0, p.stderr
-    assert _summary(p.stderr) == (12, 12 - done, done)
+    assert _summary(p.stderr) == (N, N - done, done)
     assert _rows(out / "results.csv") == _rows(reference_grid / "results.csv")
     for f in (reference_grid / "series").glob("*.csv"):
         assert (out / "series" / f.name).read_bytes() == f.read_bytes(), f.name
@@ -281,10 +284,10 @@ def test_interrupted_cluster_sweep_stops_its_workers_and_resumes(fmu_dir, tmp_pa
     assert not alive, f"worker processes left running: {alive}"
     assert len(children) >= 2           # the two workers were running when interrupted
     done = len(_rows(out / "results.csv"))
-    assert 2 <= done < 12
+    assert 2 <= done < N
     p = _cli("sweep", "grid", _fmu(fmu_dir, "UnderactuatedFinger"), *GRID, "--out", out, "--scheduler", "serial")
     assert p.returncode == 0, p.stderr
-    assert _summary(p.stderr) == (12, 12 - done, done)
+    assert _summary(p.stderr) == (N, N - done, done)
     assert _rows(out / "results.csv") == _rows(reference_grid / "results.csv")
 
 
@@ -315,7 +318,7 @@ def test_sweep_on_an_existing_cluster(fmu_dir, tmp_path, reference_grid):
         out = tmp_path / "remote"
         p = _cli("sweep", "grid", _fmu(fmu_dir, "UnderactuatedFinger"), *GRID, "--out", out, "--scheduler", addr)
         assert p.returncode == 0, p.stderr
-        assert _summary(p.stderr) == (12, 12, 0) and "2 worker(s)" in p.stderr
+        assert _summary(p.stderr) == (N, N, 0) and "2 worker(s)" in p.stderr
         assert _rows(out / "results.csv") == _rows(reference_grid / "results.csv")
         with open(out / "results.csv") as fh:
             workers = {r["worker"] for r in csv.DictReader(fh)}
