@@ -203,19 +203,23 @@ def _rows_dicts(path):
 
 # ----------------------------------------------------------------------------- kill and resume
 #: N tasks of about 0.1 million steps each: long enough that a sweep can be cut short after its
-#: first rows (with faster FMUs, 24000 steps let the cluster finish before the interrupt; with 12
-#: tasks a loaded machine once let the workers finish while the starved main process had written
-#: only its first rows, so the interrupt came after the end)
-N = 24
+#: first rows (with faster FMUs, 24000 steps let the cluster finish before the interrupt)
+N = 12
 GRID = ["--param", f"omega=-0.40:-0.36:{N}", "--stop", "2.4", "--step", "2.5e-5", "--output", "V3",
         "--output", "alpha"]
+
+
+def _default_sigint():
+    # a test run started in the background by a non-interactive shell inherits SIGINT ignored,
+    # and Python then installs no KeyboardInterrupt handler: the sweep must see a plain Ctrl-C
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _start(fmu_dir, out, scheduler, extra=()):
     return subprocess.Popen([sys.executable, "-m", "fingersim", "sweep", "grid",
                              str(_fmu(fmu_dir, "UnderactuatedFinger")), *GRID, "--out", str(out),
                              "--scheduler", scheduler, *extra],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
 
 
 def _wait_rows(proc, path, n, timeout=240):
