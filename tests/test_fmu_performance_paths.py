@@ -178,7 +178,7 @@ def test_constant_derivative_integrated_exactly(fmu_dir):
 def test_default_method_from_stiffness():
     fd, dc = catalog.build("FingerDynamics"), catalog.build("DCMotor")
     assert stiffness_ratio(fd) > STIFF_RATIO > stiffness_ratio(dc)
-    assert solver_starts(fd)["cs_method"] == 2.0
+    assert solver_starts(fd)["cs_method"] == 3.0
     assert solver_starts(dc)["cs_method"] == 0.0
     assert solver_starts(catalog.build("UnderactuatedFinger"))["cs_method"] == 0.0
 
@@ -210,16 +210,18 @@ def _finger_inputs(t):
     return [0.02 * np.cos(5 * t), 0.01 * np.cos(7 * t), 0.005 * np.cos(3 * t)] + [0.0] * 6
 
 
-@pytest.mark.parametrize("method,rtol,bound", [(2, 5e-10, 1e-8), (0, 1e-10, 1e-8), (1, 1e-10, 1e-8)])
+@pytest.mark.parametrize("method,rtol,bound", [(3, 1e-8, 1e-8), (3, 1e-10, 1e-8), (2, 5e-10, 1e-8),
+                                               (0, 1e-10, 1e-8), (1, 1e-10, 1e-8)])
 def test_finger_dynamics_methods_against_reference(fmu_dir, method, rtol, bound):
-    """cs_method 2 (the stiff default) at cs_rtol 5e-10 keeps the joint rates within 1e-8 rad/s
-    of a tight reference over 1 ms steps with new torques every step; the old methods are still
-    selectable and as accurate at their usual tolerance."""
+    """cs_method 3 (exprb43, the stiff default) at cs_rtol 1e-8 (one internal step per 1 ms) and
+    at the default 1e-10 keeps the joint rates within 1e-8 rad/s of a tight reference over 1 ms
+    steps with new torques every step; the old methods are still selectable and as accurate at
+    their usual tolerance."""
     m = catalog.build("FingerDynamics")
     steps, h = 150, 1e-3
     ref = _finger_reference(m, steps, h, _finger_inputs)
     md, fmu, vr = _slave(fmu_dir / "fmi3" / "FingerDynamics.fmu")
-    assert next(v for v in md.modelVariables if v.name == "cs_method").start == "2.0"
+    assert next(v for v in md.modelVariables if v.name == "cs_method").start == "3.0"
     fmu.enterInitializationMode(startTime=0.0)
     fmu.setFloat64([vr["cs_method"], vr["cs_rtol"]], [float(method), rtol])
     fmu.exitInitializationMode()
@@ -282,3 +284,38 @@ def test_pinocchio_aba_matches_the_casadi_model():
         xdot = np.array(ode(0, np.concatenate([th, om]), list(tau) + [0.0] * 6, d["p"], d["z"], d["xd"])).ravel()
         acc = rigid_body.forward_dynamics(model, data, p, th, om, tau)
         assert np.max(np.abs(acc - xdot[3:])) <= 1e-12 * np.max(np.abs(xdot[3:]))
+
+
+def _forced_stiff():
+    m = Model("Forced", "a stiff, nonlinear, time-dependent test equation")
+    x = m.add_state("x", 0.5, "1", "fast state")
+    y = m.add_state("y", 0.0, "1", "its integral")
+    m.set_derivative("x", -1000.0 * (x - ca.cos(10.0 * m.t)) - x ** 3)
+    m.set_derivative("y", x)
+    m.add_output("x_out", x, "1", "x")
+    return m.validate()
+
+
+@pytest.mark.parametrize("rtol", [1e-6, 1e-10])
+def test_exponential_method_with_time_dependent_derivatives(tmp_path, rtol):
+    """cs_method 3 on der(x) that depends on t (t carried as a state, df/dt in the Jacobian):
+    against scipy's Radau at rtol 1e-12, within 100 cs_rtol."""
+    from scipy.integrate import solve_ivp
+    m = _forced_stiff()
+    path = build_fmu(m, 3, tmp_path / "Forced.fmu")
+    md, fmu, vr = _slave(path)
+    fmu.enterInitializationMode(startTime=0.0)
+    fmu.setFloat64([vr["cs_method"], vr["cs_rtol"]], [3.0, rtol])
+    fmu.exitInitializationMode()
+    h, steps = 0.01, 50
+    got = []
+    for k in range(steps):
+        fmu.doStep(k * h, h)
+        got.append(fmu.getFloat64([vr["x"], vr["y"]]))
+    fmu.freeInstance()
+
+    def f(t, s):
+        return [-1000.0 * (s[0] - np.cos(10.0 * t)) - s[0] ** 3, s[0]]
+    ref = solve_ivp(f, (0, h * steps), [0.5, 0.0], method="Radau", rtol=1e-12, atol=1e-14,
+                    t_eval=h * np.arange(1, steps + 1)).y.T
+    assert np.max(np.abs(np.array(got) - ref)) <= 100 * rtol

@@ -34,11 +34,12 @@ __all__ = ["linkage", "stiff", "cvodes_reference", "report_lines", "run_all", "L
 LINKAGE_INPUT = [("omega", -0.4, 1.0)]
 
 #: per stiff model: inputs (name, A, W: A cos(W t) held over each step), the rate states
-#: whose error is reported, the cs_rtol at which cs_method 2 meets 1e-8 (the goal's bound)
+#: whose error is reported, and per stiff method the loosest cs_rtol (of 1e-8, 5e-10, 1e-10)
+#: at which it meets 1e-8 (the goal's bound; measured, see the study's report)
 STIFF_CASES = {
     "FingerDynamics": {"inputs": [("tau_mcp", 0.02, 5.0), ("tau_pip", 0.01, 7.0), ("tau_dip", 0.005, 3.0)],
-                       "rates": ["omega_mcp", "omega_pip", "omega_dip"], "rtol_1e-8": 5e-10},
-    "DCMotor": {"inputs": [("voltage", 6.0, 20.0)], "rates": ["omega_motor"], "rtol_1e-8": 1e-10},
+                       "rates": ["omega_mcp", "omega_pip", "omega_dip"], "rtol_1e-8": {3: 1e-8, 2: 5e-10}},
+    "DCMotor": {"inputs": [("voltage", 6.0, 20.0)], "rates": ["omega_motor"], "rtol_1e-8": {3: 1e-8, 2: 1e-10}},
 }
 
 
@@ -151,14 +152,15 @@ def stiff(fmu_dir, name, steps=200, rounds=3, python_steps=40):
     ins = case["inputs"]
     default = int(float(next(v.start for v in read_model_description(str(path)).modelVariables
                              if v.name == "cs_method")))
-    names = {0: "Dormand-Prince 5(4)", 1: "RODAS3", 2: "extrapolated linearly implicit Euler"}
+    names = {0: "Dormand-Prince 5(4)", 1: "RODAS3", 2: "extrapolated linearly implicit Euler",
+             3: "exponential Rosenbrock exprb43"}
 
     def label(method, rtol):
         return (f"FMU cs_method {method} ({names[method]}{', the default' if method == default else ''}), "
                 f"cs_rtol {rtol:g}")
-    fmu_paths = {label(2, case["rtol_1e-8"]): (2, case["rtol_1e-8"])}
-    for method, rtol in ((2, 1e-10), (0, 1e-10), (1, 1e-8), (1, 1e-10)):
-        fmu_paths[label(method, rtol)] = (method, rtol)
+    fmu_paths = {label(m_, r_): (m_, r_) for m_, r_ in case["rtol_1e-8"].items()}
+    for method, rtol in ((3, 1e-10), (2, 1e-10), (0, 1e-10), (0, 1e-8), (1, 1e-8), (1, 1e-10)):
+        fmu_paths.setdefault(label(method, rtol), (method, rtol))
     rows = []
     with Harness("cs_step", path) as cs, Harness("rk4_ode", path) as rk:
         calls, errors = {}, {}

@@ -31,16 +31,17 @@ SOLVER_SETTINGS = (
     ("cs_method", 1, 0.0,
      "co-simulation integrator: 0 = Dormand-Prince 5(4), explicit; 1 = RODAS3, an L-stable "
      "Rosenbrock method of order 3(2) with the exact Jacobian; 2 = the linearly implicit Euler "
-     "method with extrapolation (order adaptive, the exact Jacobian once per step), for stiff "
-     "models. The start value is chosen per model: 2 where the linearisation at the documented "
-     "start is stiff (stiffness ratio above 1e4), else 0"),
+     "method with extrapolation (order adaptive, the exact Jacobian once per step); 3 = the "
+     "exponential Rosenbrock method exprb43 of order 4(3) (the linearisation integrated exactly, "
+     "the exact Jacobian once per step), for stiff models. The start value is chosen per model: "
+     "3 where the linearisation at the documented start is stiff (stiffness ratio above 1e4), else 0"),
 )
 
 #: stiffness ratio (largest over smallest nonzero decay rate of the linearisation at the
 #: documented start) above which a model's default co-simulation method is the stiff one
 STIFF_RATIO = 1e4
 #: cs_method of the explicit and of the stiff default
-METHOD_EXPLICIT, METHOD_STIFF = 0.0, 2.0
+METHOD_EXPLICIT, METHOD_STIFF = 0.0, 3.0
 
 
 def linearisation(model):
@@ -77,7 +78,7 @@ def stiffness_ratio(model):
 def solver_starts(model):
     """Start values of the solver settings of ``model`` (name -> value).
 
-    ``cs_method`` is the stiff method (2) where :func:`stiffness_ratio` exceeds
+    ``cs_method`` is the stiff method (3) where :func:`stiffness_ratio` exceeds
     :data:`STIFF_RATIO`, else Dormand-Prince (0); ``cs_rtol`` is 1e-10.
     """
     out = {name: start for name, _, start, _ in SOLVER_SETTINGS}
@@ -87,7 +88,7 @@ def solver_starts(model):
 
 
 #: bounds of the solver settings (the runtime's FM_RTOL_MIN / FM_RTOL_MAX for cs_rtol)
-SOLVER_BOUNDS = {"cs_rtol": (1e-14, 1e-2), "cs_method": (0.0, 2.0)}
+SOLVER_BOUNDS = {"cs_rtol": (1e-14, 1e-2), "cs_method": (0.0, 3.0)}
 
 
 @dataclass

@@ -57,7 +57,8 @@ enum {
     FM_SOLVER_RTOL = 0,   /* relative tolerance of the co-simulation integrator */
     FM_SOLVER_METHOD,     /* co-simulation integrator: 0 Dormand-Prince 5(4) (explicit),
                              1 RODAS3 (Rosenbrock, L-stable), 2 extrapolated linearly implicit
-                             Euler (stiff); 1 and 2 use the Jacobian (jac, else fwd); the
+                             Euler (stiff), 3 exponential Rosenbrock exprb43 (stiff); 1, 2 and 3
+                             use the Jacobian (jac, else fwd); the
                              default (solver_start) is chosen per model by the generator */
     FM_SOLVER_COUNT
 };

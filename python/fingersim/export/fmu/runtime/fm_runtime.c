@@ -32,6 +32,8 @@
 #define FM_NSTAGE           7   /* Dormand-Prince stages */
 #define FM_ROS_NSTAGE       4   /* RODAS3 stages */
 #define FM_EX_COLS          8   /* columns of the linearly implicit Euler extrapolation */
+#define FM_XP_P             4   /* phi functions phi_1 .. phi_4 of the exponential method */
+#define FM_XP_LEVELS       30   /* squarings of its matrix exponential at most (|h J|_1 <= 2^29) */
 #define FM_STATE_VERSION    3   /* format version of serialized FMU states */
 /* Inputs (and state values set with fmiSetReal/fmiSetFloat64) may exceed a
  * bound by FM_BOUND_TOL * max(1, |bound|) silently; beyond that the value is
@@ -92,6 +94,12 @@ struct fm_instance {
     double *ros_u[FM_ROS_NSTAGE], *ros_ft, *ros_f, *ros_y, *ros_rhs;
     double *ex_row[2][FM_EX_COLS], *ex_y, *ex_d, *ex_f;   /* extrapolation tableau rows, substeps */
     int *piv;                   /* nx row interchanges of the LU factorization */
+    /* exponential Rosenbrock method, n1 = nx + 1 (t appended for models whose der(x) uses t):
+     * h J~ and a Horner term, phi_k(h J~ / 2^s) (k = 1..FM_XP_P), exp(h J~ / 2^(s-k)) (k = 0..s),
+     * the n1 x FM_XP_P blocks of the augmented exponential, its right-hand sides, and vectors */
+    double *xp_a, *xp_t, *xp_phi[FM_XP_P + 1], *xp_e[FM_XP_LEVELS + 1], *xp_x, *xp_y, *xp_b;
+    double *xp_f, *xp_w, *xp_d2, *xp_d3, *xp_u, *xp_d;
+    int xp_s;                   /* squarings s of the current h J~ */
     long n_accepted, n_rejected, n_jac;   /* statistics of the current fm_do_step */
     double *dx, *du, *dp, *dxdot, *dy, *bx, *bu, *bp;
 
@@ -776,7 +784,9 @@ fm_instance *fm_instantiate(int fmi, fm_type type, const char *func, const char 
        + 3u * m->nd                                                   /* xd xd0 xdn */
        + 2u * (size_t)m->nx * (size_t)m->nx + (4u + FM_ROS_NSTAGE) * m->nx  /* jac lu, ros_* */
        + 3u * m->nx + m->np + m->nz + (size_t)m->nb                   /* anc_x xk x_default anc_p anc_z bv */
-       + (2u * FM_EX_COLS + 3u) * m->nx;                              /* ex_row[][], ex_y ex_d ex_f */
+       + (2u * FM_EX_COLS + 3u) * m->nx                               /* ex_row[][], ex_y ex_d ex_f */
+       + (2u + FM_XP_P + FM_XP_LEVELS + 1u) * (size_t)(m->nx + 1) * (size_t)(m->nx + 1)  /* xp_ matrices */
+       + (3u * FM_XP_P + 6u) * (size_t)(m->nx + 1);                  /* xp_x xp_y xp_b, xp_ vectors */
     I->name = (char *)fm_alloc(cb, strlen(instance_name) + 1, 1);
     I->block = (double *)fm_alloc(cb, nd, sizeof(double));
     I->vx = (const fm_variable **)fm_alloc(cb, 2u * m->nx + m->nu + m->np + m->ny + m->nd,
@@ -815,6 +825,16 @@ fm_instance *fm_instantiate(int fmi, fm_type type, const char *func, const char 
     TAKE(I->anc_z, m->nz); TAKE(I->bv, m->nb);
     for (i = 0; i < 2 * FM_EX_COLS; i++) TAKE(I->ex_row[i / FM_EX_COLS][i % FM_EX_COLS], m->nx);
     TAKE(I->ex_y, m->nx); TAKE(I->ex_d, m->nx); TAKE(I->ex_f, m->nx);
+    {
+        size_t n1 = (size_t)m->nx + 1;
+        TAKE(I->xp_a, n1 * n1); TAKE(I->xp_t, n1 * n1);
+        I->xp_phi[0] = NULL;
+        for (i = 1; i <= FM_XP_P; i++) TAKE(I->xp_phi[i], n1 * n1);
+        for (i = 0; i <= FM_XP_LEVELS; i++) TAKE(I->xp_e[i], n1 * n1);
+        TAKE(I->xp_x, n1 * FM_XP_P); TAKE(I->xp_y, n1 * FM_XP_P); TAKE(I->xp_b, n1 * FM_XP_P);
+        TAKE(I->xp_f, n1); TAKE(I->xp_w, n1); TAKE(I->xp_d2, n1); TAKE(I->xp_d3, n1); TAKE(I->xp_u, n1);
+        TAKE(I->xp_d, n1);
+    }
 #undef TAKE
 
     I->vdx = I->vx + m->nx;
@@ -1029,15 +1049,16 @@ static fm_status settable(fm_instance *I, const char *func, const fm_variable *v
         return FM_ERROR;
     }
     if (v->kind == FM_SOLVER && v->index == FM_SOLVER_METHOD) {
-        if (value != 0 && value != 1 && value != 2) {
+        if (value != 0 && value != 1 && value != 2 && value != 3) {
             fm_log(I, FM_ERROR, "%s: %s = %g must be 0 (Dormand-Prince 5(4), explicit), 1 (RODAS3, "
-                   "L-stable Rosenbrock method for stiff models) or 2 (extrapolated linearly implicit "
-                   "Euler, for stiff models)", func, v->name, value);
+                   "L-stable Rosenbrock method for stiff models), 2 (extrapolated linearly implicit "
+                   "Euler, for stiff models) or 3 (exponential Rosenbrock method exprb43, for stiff "
+                   "models)", func, v->name, value);
             return FM_ERROR;
         }
         if (value >= 1 && !I->m->fwd.eval && !I->m->jac.eval) {
-            fm_log(I, FM_ERROR, "%s: %s = 1 needs the Jacobian, but this model provides no directional "
-                   "derivatives", func, v->name);
+            fm_log(I, FM_ERROR, "%s: %s = %g needs the Jacobian, but this model provides no directional "
+                   "derivatives", func, v->name, value);
             return FM_ERROR;
         }
     }
@@ -1517,16 +1538,22 @@ static int ros_step(fm_instance *I, double t, double h, double *err) {
     return 0;
 }
 
-/* Integrate I->x, I->z from I->t to tend with RODAS3 (same tolerances, step
- * control and failure handling as integrate_dp; J and df/dt once per
- * accepted point, reused by rejected trials). Returns 1 with I->msg on failure. */
-static int integrate_ros(fm_instance *I, double tend) {
+/* One trial step of a one-step stiff method (ros_step, xp_step): from (t, x = I->x) with
+ * f(t, x) = I->k[0], J = I->jac, df/dt = I->ros_ft; result I->x5 and the scaled error norm. */
+typedef int (*fm_trial)(fm_instance *I, double t, double h, double *err);
+
+/* Integrate I->x, I->z from I->t to tend with the one-step stiff method `trial`
+ * whose error estimate is of order `order` - 1 (same tolerances, step control and
+ * failure handling as integrate_dp; J and df/dt once per accepted point, reused
+ * by rejected trials; without a proposal the first step is first_step's, or the
+ * whole interval if `whole`). Returns 1 with I->msg on failure. */
+static int integrate_one_step(fm_instance *I, double tend, fm_trial trial, double order, int whole) {
     const fm_model *m = I->m;
     int nx = m->nx, steps = 0, fresh = 1;
     double t = I->t, h = I->h_next, err;
 
     memcpy(I->k[0], I->xdot, (size_t)nx * sizeof(double));   /* f(t, x): I is up to date */
-    if (!(h > 0)) h = first_step(I);
+    if (!(h > 0)) h = whole ? tend - t : first_step(I);
     while (t < tend) {
         double hmin = 16 * DBL_EPSILON * fmax(1.0, fabs(t)), fac, tn;
         int last = 0;
@@ -1542,12 +1569,12 @@ static int integrate_ros(fm_instance *I, double tend) {
         memcpy(I->zs, I->z, (size_t)m->nz * sizeof(double));
         tn = last ? tend : t + h;
         /* a trial fails if a stage or f at the new point (the next stage 1) fails */
-        if (ros_step(I, t, h, &err) ||
+        if (trial(I, t, h, &err) ||
             (err <= 1 && evaluate_stage(I, tn, I->x5, I->zs, I->ros_f))) {
             if (retry_smaller(I, &h, hmin, t)) return 1;
             continue;
         }
-        fac = err > 0 ? fmin(5.0, fmax(0.2, 0.9 * pow(err, -1.0 / 3))) : 5.0;
+        fac = err > 0 ? fmin(5.0, fmax(0.2, 0.9 * pow(err, -1.0 / order))) : 5.0;
         if (err <= 1) {                         /* accept */
             t = tn;
             accept_point(I);
@@ -1641,7 +1668,7 @@ static int ex_step(fm_instance *I, double t, double H, int *cols, double *err) {
 
 /* Integrate I->x, I->z from I->t to tend with the extrapolation method (J and
  * df/dt once per accepted point, reused by a rejected trial; the same failure
- * handling as integrate_ros). Returns 1 with I->msg on failure. */
+ * handling as integrate_one_step). Returns 1 with I->msg on failure. */
 static int integrate_ex(fm_instance *I, double tend) {
     const fm_model *m = I->m;
     int nx = m->nx, steps = 0, fresh = 1, cols = 0;
@@ -1684,6 +1711,256 @@ static int integrate_ex(fm_instance *I, double tend) {
     return 0;
 }
 
+/* ======================================================================== */
+/* co-simulation: an exponential Rosenbrock method, for stiff models        */
+/* ======================================================================== */
+
+/* exprb43 of M. Hochbruck, A. Ostermann, J. Schweitzer, "Exponential
+ * Rosenbrock-type methods", SIAM J. Numer. Anal. 47(1), 786-803 (2009): order
+ * 4 with an embedded method of order 3, three evaluations of der(x) and one
+ * Jacobian per step. With J = df/dx at the step's start (t, x) (the generated
+ * Jacobian kernel), g(y) = f(y) - J y and phi_k the entire functions
+ * phi_0(Z) = exp(Z), phi_{k+1}(Z) = (phi_k(Z) - I / k!) / Z,
+ *     U2 = x + (h/2) phi_1(h J / 2) f(x),         D2 = g(U2) - g(x),
+ *     U3 = x + h phi_1(h J) (f(x) + D2),           D3 = g(U3) - g(x),
+ *     x_new = x + h phi_1(h J) f(x) + h phi_3(h J) (16 D2 - 2 D3) + h phi_4(h J) (-48 D2 + 12 D3),
+ * and the error estimate (x_new minus the embedded solution) h phi_4(h J) (-48 D2 + 12 D3).
+ * The linear part of the model is integrated exactly: a model that is linear
+ * with constant inputs over the step is solved to rounding in one step, and
+ * the step size is limited by the nonlinearity only, not by the stiffness.
+ * Models whose der(x) depends on t carry t as one more state (t' = 1, the
+ * Jacobian's last column df/dt by a forward difference). The products
+ * sum_k phi_k(A) b_k are the last column of the upper right block of exp of
+ * the augmented matrix [[A, B], [0, K]] (B = [b_p .. b_1], K the p x p shift;
+ * A. H. Al-Mohy, N. J. Higham, SIAM J. Sci. Comput. 33(2), 488-511, 2011),
+ * computed by scaling and squaring: phi_k(A / 2^s) (|A / 2^s|_1 <= 1/2) by a
+ * Taylor polynomial, exp(A / 2^(s-j)) (j = 0..s) once per step and shared by
+ * every product; each product then squares its n x p block only. */
+
+#define FM_XP_THETA 1.0   /* |A / 2^s|_1 bound of the Taylor polynomial */
+#define FM_XP_TAYLOR 15   /* its degree: phi_4's truncation below 1e-16 relative at FM_XP_THETA */
+
+/* c = a b, n x n column major (c distinct from a and b). */
+static void mat_mul(const double *restrict a, const double *restrict b, double *restrict c, int n) {
+    int i, j, k;
+    for (j = 0; j < n; j++) {
+        double *restrict cj = c + (size_t)j * n;
+        for (i = 0; i < n; i++) cj[i] = 0;
+        for (k = 0; k < n; k++) {
+            double bkj = b[k + (size_t)j * n];
+            const double *restrict ak = a + (size_t)k * n;
+            if (bkj == 0) continue;
+            for (i = 0; i < n; i++) cj[i] += ak[i] * bkj;
+        }
+    }
+}
+
+/* y = a x (a n x n column major), or y += a x if acc. */
+static void mat_vec(const double *restrict a, const double *restrict x, double *restrict y, int n, int acc) {
+    int i, k;
+    if (!acc) for (i = 0; i < n; i++) y[i] = 0;
+    for (k = 0; k < n; k++) {
+        const double *restrict ak = a + (size_t)k * n;
+        double xk = x[k];
+        if (xk == 0) continue;
+        for (i = 0; i < n; i++) y[i] += ak[i] * xk;
+    }
+}
+
+/* Balance A = I->xp_a in place, A <- D^-1 A D with D = diag(I->xp_d) powers of 2
+ * (exact; Osborne's iteration as in LAPACK's dgebal, without permutations):
+ * row and column norms of each index brought within a factor 2, which lowers
+ * |A|_1 and so the number of squarings. phi_k(A) = D phi_k(D^-1 A D) D^-1. */
+static void xp_balance(fm_instance *I, int n) {
+    double *a = I->xp_a, *d = I->xp_d;
+    int i, j, sweep, done = 0;
+    for (i = 0; i < n; i++) d[i] = 1;
+    for (sweep = 0; sweep < 8 && !done; sweep++) {
+        done = 1;
+        for (i = 0; i < n; i++) {
+            double c = 0, r = 0, f = 1, sum;
+            for (j = 0; j < n; j++) {
+                if (j == i) continue;
+                c += fabs(a[j + (size_t)i * n]);
+                r += fabs(a[i + (size_t)j * n]);
+            }
+            if (c == 0 || r == 0) continue;
+            sum = c + r;
+            /* scaling column i by f and row i by 1 / f: c -> c f, r -> r / f */
+            while (c < r / 2 && f < 0x1p60) { f *= 2; c *= 2; r /= 2; }
+            while (c / 2 >= r && f > 0x1p-60) { f /= 2; c /= 2; r *= 2; }
+            if (c + r < 0.95 * sum) {
+                done = 0;
+                d[i] *= f;
+                for (j = 0; j < n; j++) a[j + (size_t)i * n] *= f;
+                for (j = 0; j < n; j++) a[i + (size_t)j * n] /= f;
+            }
+        }
+    }
+}
+
+/* From A = I->xp_a (n x n, balanced): s, phi_k(A / 2^s) for k = 1..FM_XP_P and the
+ * exponentials exp(A / 2^(s-j)), j = 0..s. Returns 1 (I->msg set) if A is not
+ * finite or too large for FM_XP_LEVELS squarings (the step is then retried smaller). */
+static int xp_prepare(fm_instance *I, int n, double t, double h) {
+    enum { Q = FM_XP_TAYLOR, P = FM_XP_P };
+    double norm = 0, scale, fact[Q + P + 1];
+    double *a = I->xp_a, *a2 = I->xp_t, *a3 = I->xp_e[1], *a4 = I->xp_e[2], *acc = I->xp_phi[1];
+    double *phi4 = I->xp_phi[P];
+    size_t nn = (size_t)n * (size_t)n, e;
+    int i, j, k, s = 0;
+    for (j = 0; j < n; j++) {
+        double col = 0;
+        for (i = 0; i < n; i++) col += fabs(a[i + (size_t)j * n]);
+        norm = fmax(norm, col);
+    }
+    if (!isfinite(norm)) {
+        snprintf(I->msg, sizeof I->msg, "the Jacobian times the step is not finite at t = %g (h = %g)", t, h);
+        return 1;
+    }
+    while ((norm > FM_XP_THETA * ldexp(1.0, s) || s < 1) && s < FM_XP_LEVELS) s++;
+    if (norm > FM_XP_THETA * ldexp(1.0, s)) {
+        snprintf(I->msg, sizeof I->msg, "|h J|_1 = %g is too large for the exponential method at t = %g "
+                 "(h = %g)", norm, t, h);
+        return 1;
+    }
+    I->xp_s = s;
+    scale = ldexp(1.0, -s);
+    for (e = 0; e < nn; e++) a[e] *= scale;   /* A / 2^s from here on */
+    fact[0] = 1;
+    for (k = 1; k <= Q + P; k++) fact[k] = fact[k - 1] * k;
+    /* phi_4 = sum_{i=0}^{Q} A^i / (i + 4)!, Q = 15, by Paterson-Stockmeyer in A^4:
+     * C_m = sum_{i=0}^{3} A^i / (4m + i + 4)!, phi_4 = C_0 + A^4 (C_1 + A^4 (C_2 + A^4 C_3)) */
+    mat_mul(a, a, a2, n);
+    mat_mul(a2, a, a3, n);
+    mat_mul(a2, a2, a4, n);
+    for (k = 3; k >= 0; k--) {
+        const double c0 = 1 / fact[4 * k + P], c1 = 1 / fact[4 * k + 1 + P],
+                     c2 = 1 / fact[4 * k + 2 + P], c3 = 1 / fact[4 * k + 3 + P];
+        if (k < 3) mat_mul(a4, phi4, acc, n);
+        for (e = 0; e < nn; e++)
+            acc[e] = (k < 3 ? acc[e] : 0) + c1 * a[e] + c2 * a2[e] + c3 * a3[e];
+        for (i = 0; i < n; i++) acc[i + (size_t)i * n] += c0;
+        memcpy(phi4, acc, nn * sizeof(double));
+    }
+    /* phi_k = A phi_{k+1} + I / k!, down to phi_0 = exp(A / 2^s) = I->xp_e[0] */
+    for (k = P - 1; k >= 0; k--) {
+        double *dst = k > 0 ? I->xp_phi[k] : I->xp_e[0];
+        mat_mul(a, I->xp_phi[k + 1], dst, n);
+        for (i = 0; i < n; i++) dst[i + (size_t)i * n] += 1 / fact[k];
+    }
+    for (j = 0; j < s; j++) mat_mul(I->xp_e[j], I->xp_e[j], I->xp_e[j + 1], n);
+    return 0;
+}
+
+/* w = sum_{k=1}^{p} phi_k(A / 2^(s-L)) b_k, b_k = b[(k-1) n ..], A / 2^s as
+ * prepared (L <= s squarings of the augmented block; L = s: phi_k(A)), through
+ * the balanced matrix: D phi_k(D^-1 A D / 2^(s-L)) D^-1 b_k. */
+static void xp_apply(fm_instance *I, int n, const double *b, int p, int L, double *w) {
+    double *x = I->xp_x, *y = I->xp_y, inv[FM_XP_P], bscale = ldexp(1.0, -L), tau;
+    int c, j, r, lev;
+    inv[0] = 1;
+    for (j = 1; j < p; j++) inv[j] = inv[j - 1] / j;
+    /* X0[:, c] = sum_{j<=c} 2^(-L j) phi_{j+1}(A / 2^s) B[:, c-j] / 2^L, B[:, c] = b_{p-c} */
+    for (c = 0; c < p; c++) {
+        double *xc = x + (size_t)c * n, sj = bscale;
+        for (r = 0; r < n; r++) xc[r] = 0;
+        for (j = 0; j <= c; j++, sj *= bscale) {
+            const double *bc = b + (size_t)(p - 1 - (c - j)) * n;
+            for (r = 0; r < n; r++) y[r] = sj * bc[r] / I->xp_d[r];   /* D^-1 b: balanced coordinates */
+            mat_vec(I->xp_phi[j + 1], y, xc, n, 1);
+        }
+    }
+    /* squarings: X <- exp(A / 2^(s-lev)) X + X N(tau), N(tau)[r][c] = tau^(c-r) / (c-r)! */
+    for (lev = 0, tau = bscale; lev < L; lev++, tau *= 2) {
+        for (c = 0; c < p; c++) {
+            double *yc = y + (size_t)c * n, tp = 1;
+            mat_vec(I->xp_e[lev], x + (size_t)c * n, yc, n, 0);
+            for (j = 0; j <= c; j++, tp *= tau) {   /* r = c - j */
+                const double *xr = x + (size_t)(c - j) * n;
+                double f = tp * inv[j];
+                for (r = 0; r < n; r++) yc[r] += f * xr[r];
+            }
+        }
+        memcpy(x, y, (size_t)n * p * sizeof(double));
+    }
+    for (r = 0; r < n; r++) w[r] = I->xp_d[r] * x[(size_t)(p - 1) * n + r];
+}
+
+/* d = f(t + c h, u) - f(t, x) - J~ (u~ - x~) for a stage point u (nx) at t + c h; in the
+ * t-augmented form (n = nx + 1) the time component of d is 0. fu = f(t + c h, u). */
+static void xp_defect(fm_instance *I, int n, const double *u, const double *fu, double ch, double *d) {
+    int nx = I->m->nx, i;
+    for (i = 0; i < nx; i++) I->xp_u[i] = u[i] - I->x[i];
+    if (n > nx) I->xp_u[nx] = ch;
+    for (i = 0; i < nx; i++) d[i] = fu[i] - I->k[0][i];
+    if (n > nx) d[nx] = 0;
+    /* J~ (u - x) with J~ the unscaled Jacobian (+ df/dt column) */
+    for (i = 0; i < nx; i++) {
+        int j;
+        double acc = 0;
+        for (j = 0; j < nx; j++) acc += I->jac[i + (size_t)j * nx] * I->xp_u[j];
+        if (n > nx) acc += I->ros_ft[i] * ch;
+        d[i] -= acc;
+    }
+}
+
+/* One trial exprb43 step of size h from (t, x = I->x), f(t, x) = I->k[0], J = I->jac,
+ * df/dt = I->ros_ft; stage z's warm-started in I->zs. Result: I->x5 and the scaled
+ * error norm *err. Returns 1 (I->msg set) on failure. */
+static int xp_step(fm_instance *I, double t, double h, double *err) {
+    const fm_model *m = I->m;
+    int nx = m->nx, n = nx + (m->ode_uses_t ? 1 : 0), i, j, s;
+    double *b = I->xp_b, sum = 0;
+    char buf[32];
+
+    /* A = h J~: h J, and for t carried as a state a last column h df/dt and a zero last row */
+    memset(I->xp_a, 0, (size_t)n * (size_t)n * sizeof(double));
+    for (j = 0; j < nx; j++)
+        for (i = 0; i < nx; i++) I->xp_a[i + (size_t)j * n] = h * I->jac[i + (size_t)j * nx];
+    if (n > nx) for (i = 0; i < nx; i++) I->xp_a[i + (size_t)nx * n] = h * I->ros_ft[i];
+    xp_balance(I, n);
+    if (xp_prepare(I, n, t, h)) return 1;
+    s = I->xp_s;
+    for (i = 0; i < nx; i++) I->xp_f[i] = I->k[0][i];
+    if (n > nx) I->xp_f[nx] = 1;
+    /* U2 = x + phi_1(h J / 2) (h / 2) f */
+    for (i = 0; i < n; i++) b[i] = 0.5 * h * I->xp_f[i];
+    xp_apply(I, n, b, 1, s - 1, I->xp_w);
+    for (i = 0; i < nx; i++) I->xs[i] = I->x[i] + I->xp_w[i];
+    if (evaluate_stage(I, t + 0.5 * h, I->xs, I->zs, I->ros_f)) return 1;
+    xp_defect(I, n, I->xs, I->ros_f, 0.5 * h, I->xp_d2);
+    /* U3 = x + phi_1(h J) h (f + D2) */
+    for (i = 0; i < n; i++) b[i] = h * (I->xp_f[i] + I->xp_d2[i]);
+    xp_apply(I, n, b, 1, s, I->xp_w);
+    for (i = 0; i < nx; i++) I->xs[i] = I->x[i] + I->xp_w[i];
+    if (evaluate_stage(I, t + h, I->xs, I->zs, I->ros_f)) return 1;
+    xp_defect(I, n, I->xs, I->ros_f, h, I->xp_d3);
+    /* x_new = x + phi_1 h f + phi_3 h (16 D2 - 2 D3) + phi_4 h (-48 D2 + 12 D3) */
+    for (i = 0; i < n; i++) {
+        b[i] = h * I->xp_f[i];
+        b[n + i] = 0;
+        b[2 * n + i] = h * (16 * I->xp_d2[i] - 2 * I->xp_d3[i]);
+        b[3 * n + i] = h * (-48 * I->xp_d2[i] + 12 * I->xp_d3[i]);
+    }
+    xp_apply(I, n, b, 4, s, I->xp_w);
+    for (i = 0; i < nx; i++) I->x5[i] = I->x[i] + I->xp_w[i];
+    /* error: phi_4(h J) h (-48 D2 + 12 D3) */
+    memset(b, 0, 3u * (size_t)n * sizeof(double));
+    xp_apply(I, n, b, 4, s, I->xp_w);
+    for (i = 0; i < nx; i++) {
+        double sc = atol_of(I, i) + I->s[FM_SOLVER_RTOL] * fmax(fabs(I->x[i]), fabs(I->x5[i]));
+        if (!isfinite(I->x5[i])) {
+            snprintf(I->msg, sizeof I->msg, "%s is not finite after an exponential step at t = %g with h = %g",
+                     xname(I, i, buf, sizeof buf), t, h);
+            return 1;
+        }
+        sum += (I->xp_w[i] / sc) * (I->xp_w[i] / sc);
+    }
+    *err = sqrt(sum / nx);
+    return 0;
+}
+
 /* Integrate I->x, I->z from I->t to tend with the method cs_method selects;
  * exactly in one step where der(x) depends on none of t, x, z (fm_model.ode_const:
  * it is constant over the step, I->xdot is its value). */
@@ -1694,8 +1971,10 @@ static int integrate(fm_instance *I, double tend) {
         I->t = tend;
         return 0;
     }
+    if (I->s[FM_SOLVER_METHOD] == 3) return integrate_one_step(I, tend, xp_step, 4, 1);   /* exprb43 */
     if (I->s[FM_SOLVER_METHOD] == 2) return integrate_ex(I, tend);
-    return I->s[FM_SOLVER_METHOD] == 1 ? integrate_ros(I, tend) : integrate_dp(I, tend);
+    if (I->s[FM_SOLVER_METHOD] == 1) return integrate_one_step(I, tend, ros_step, 3, 0);  /* RODAS3 */
+    return integrate_dp(I, tend);
 }
 
 /* ======================================================================== */
@@ -1842,6 +2121,7 @@ fm_status fm_do_step(fm_instance *I, const char *func, double tc, double h) {
     I->last_ok_time = I->t;
     if (m->nx > 0 && fm_logging_calls(I))
         fm_log_call(I, "%s: %s, %ld internal steps accepted, %ld rejected, %ld Jacobians", func,
+                    I->s[FM_SOLVER_METHOD] == 3 ? "exponential Rosenbrock exprb43" :
                     I->s[FM_SOLVER_METHOD] == 2 ? "extrapolated linearly implicit Euler" :
                     I->s[FM_SOLVER_METHOD] == 1 ? "RODAS3" : "Dormand-Prince 5(4)",
                     I->n_accepted, I->n_rejected, I->n_jac);
@@ -2167,7 +2447,8 @@ static int invalid_payload(const fm_instance *I, const double *v, char *why, siz
         snprintf(why, len, "cs_rtol = %g is outside [%g, %g]", v[off_s + FM_SOLVER_RTOL], FM_RTOL_MIN, FM_RTOL_MAX);
         return 1;
     }
-    if (!(is_flag(v[off_s + FM_SOLVER_METHOD]) || v[off_s + FM_SOLVER_METHOD] == 2.0) ||
+    if (!(is_flag(v[off_s + FM_SOLVER_METHOD]) || v[off_s + FM_SOLVER_METHOD] == 2.0 ||
+          v[off_s + FM_SOLVER_METHOD] == 3.0) ||
         (v[off_s + FM_SOLVER_METHOD] >= 1 && !m->fwd.eval && !m->jac.eval)) {
         snprintf(why, len, "cs_method = %g is not a method of this FMU", v[off_s + FM_SOLVER_METHOD]);
         return 1;
