@@ -14,7 +14,7 @@ from fingersim.export.fmu.builder import build_fmu
 from fingersim.export.fmu.closed_form import closed_form_solution
 from fingersim.export.fmu.kernels import branch_signs, ode_const
 from fingersim.export.fmu.symbolic import symbolic_system
-from fingersim.export.fmu.variables import STIFF_RATIO, solver_starts, stiffness_ratio
+from fingersim.export.fmu.variables import STIFF_RATIO, constant_jacobian, solver_starts, stiffness_ratio
 from fingersim.model import Model, block_solve
 
 
@@ -179,7 +179,8 @@ def test_default_method_from_stiffness():
     fd, dc = catalog.build("FingerDynamics"), catalog.build("DCMotor")
     assert stiffness_ratio(fd) > STIFF_RATIO > stiffness_ratio(dc)
     assert solver_starts(fd)["cs_method"] == 3.0
-    assert solver_starts(dc)["cs_method"] == 0.0
+    assert solver_starts(dc)["cs_method"] == 3.0      # affine in x, constant Jacobian: exact
+    assert constant_jacobian(dc) and not constant_jacobian(fd)
     assert solver_starts(catalog.build("UnderactuatedFinger"))["cs_method"] == 0.0
 
 
@@ -187,10 +188,10 @@ _REFERENCE = {}
 
 
 def _finger_reference(model, steps, h, inputs):
-    """Tight reference of the FingerDynamics states at the communication points: SUNDIALS
+    """Tight reference of the states (FingerDynamics, DCMotor) at the communication points: SUNDIALS
     CVODES (BDF, rtol 1e-13, through CasADi) on the model's ODE, the inputs held over each step."""
-    if (steps, h) in _REFERENCE:
-        return _REFERENCE[steps, h]
+    if (model.name, steps, h) in _REFERENCE:
+        return _REFERENCE[model.name, steps, h]
     fun = model.functions()
     d = model.defaults()
     xs, us = ca.SX.sym("x", len(model.states)), ca.SX.sym("u", len(model.inputs))
@@ -202,8 +203,26 @@ def _finger_reference(model, steps, h, inputs):
     for k in range(steps):
         x = np.array(F(x0=x, p=inputs(k * h))["xf"]).ravel()
         out.append(x.copy())
-    _REFERENCE[steps, h] = np.array(out)
-    return _REFERENCE[steps, h]
+    _REFERENCE[model.name, steps, h] = np.array(out)
+    return _REFERENCE[model.name, steps, h]
+
+
+def _cs_states(fmu_dir, m, inputs, method, rtol, steps, h):
+    """The states of the FMI 3 CS FMU of ``m`` after each of ``steps`` steps of ``h`` with
+    cs_method, cs_rtol set and every input set to ``inputs(t)`` before each step; the FMU's
+    default cs_method must be 3 (the exponential method)."""
+    md, fmu, vr = _slave(fmu_dir / "fmi3" / f"{m.name}.fmu")
+    assert next(v for v in md.modelVariables if v.name == "cs_method").start == "3.0"
+    fmu.enterInitializationMode(startTime=0.0)
+    fmu.setFloat64([vr["cs_method"], vr["cs_rtol"]], [float(method), rtol])
+    fmu.exitInitializationMode()
+    got = []
+    for k in range(steps):
+        fmu.setFloat64([vr[v.name] for v in m.inputs], inputs(k * h))
+        fmu.doStep(k * h, h)
+        got.append(fmu.getFloat64([vr[v.name] for v in m.states]))
+    fmu.freeInstance()
+    return np.array(got)
 
 
 def _finger_inputs(t):
@@ -220,22 +239,7 @@ def test_finger_dynamics_methods_against_reference(fmu_dir, method, rtol, bound)
     m = catalog.build("FingerDynamics")
     steps, h = 150, 1e-3
     ref = _finger_reference(m, steps, h, _finger_inputs)
-    md, fmu, vr = _slave(fmu_dir / "fmi3" / "FingerDynamics.fmu")
-    assert next(v for v in md.modelVariables if v.name == "cs_method").start == "3.0"
-    fmu.enterInitializationMode(startTime=0.0)
-    fmu.setFloat64([vr["cs_method"], vr["cs_rtol"]], [float(method), rtol])
-    fmu.exitInitializationMode()
-    names_u = [v.name for v in m.inputs]
-    xs = [vr[v.name] for v in m.states]
-    got = []
-    t = 0.0
-    for k in range(steps):
-        fmu.setFloat64([vr[n] for n in names_u], _finger_inputs(t))
-        fmu.doStep(t, h)
-        t += h
-        got.append(fmu.getFloat64(xs))
-    fmu.freeInstance()
-    got = np.array(got)
+    got = _cs_states(fmu_dir, m, _finger_inputs, method, rtol, steps, h)
     omega = [i for i, v in enumerate(m.states) if v.name.startswith("omega")]
     assert np.max(np.abs(got[:, omega] - ref[:, omega])) <= bound
 
@@ -319,3 +323,21 @@ def test_exponential_method_with_time_dependent_derivatives(tmp_path, rtol):
     ref = solve_ivp(f, (0, h * steps), [0.5, 0.0], method="Radau", rtol=1e-12, atol=1e-14,
                     t_eval=h * np.arange(1, steps + 1)).y.T
     assert np.max(np.abs(np.array(got) - ref)) <= 100 * rtol
+
+
+def _motor_inputs(t):
+    return [6.0 * np.cos(20.0 * t), 2e-3 * np.sin(5.0 * t)]
+
+
+@pytest.mark.parametrize("method,rtol", [(3, 1e-10), (3, 1e-6), (0, 1e-10)])
+def test_dc_motor_methods_against_reference(fmu_dir, method, rtol):
+    """DCMotor (affine in x, constant Jacobian) with its default cs_method 3 takes each 1 ms step
+    as its exact solution (any cs_rtol): within 1e-8 rad/s of CVODES over 150 steps with new
+    voltage and load every step, like Dormand-Prince at 1e-10; the rate is ~1000 rad/s."""
+    m = catalog.build("DCMotor")
+    steps, h = 150, 1e-3
+    ref = _finger_reference(m, steps, h, _motor_inputs)
+    got = _cs_states(fmu_dir, m, _motor_inputs, method, rtol, steps, h)
+    w = [v.name for v in m.states].index("omega_motor")
+    assert np.max(np.abs(got[:, w] - ref[:, w])) <= 1e-8
+    assert np.max(np.abs(ref[:, w])) > 500

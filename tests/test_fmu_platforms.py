@@ -56,7 +56,8 @@ SAME_SIMULATION = 1e-10
 KNOWN_EXCEEDANCES = {
     # none at present: win64 FingerDynamics Co-Simulation measured 3.8e-12 with Dormand-Prince
     # (its stiff initial transient amplified MinGW's last-bit libm differences); with the stiff
-    # default (cs_method 2) it agrees within 1.0e-13
+    # default cs_method 2 it agreed within 1.0e-13, and with cs_method 3 (the default since) it
+    # stays within BOUND
 }
 
 

@@ -41,7 +41,7 @@ from ...model import ModelDefinitionError
 
 from .closed_form import closed_form_solution
 from .symbolic import symbolic_system
-from .variables import SOLVER_SETTINGS, fmi_variables, model_token
+from .variables import SOLVER_SETTINGS, constant_jacobian, fmi_variables, model_token
 
 __all__ = ["symbolic_system", "kernel_functions", "generate_c", "model_token", "cs_only"]
 
@@ -247,6 +247,7 @@ def generate_c(model, out_dir, system=None, fvars=None):
         ("ode_uses_z", int(ode_uses_z(model, system))),
         ("ode_const", int(ode_const(model, system))),
         ("ode_uses_t", int(bool(system["xdot"].numel()) and ca.depends_on(system["xdot"], system["t"]))),
+        ("jac_const", int(constant_jacobian(model, system))),
         ("nvars", len(fvars)), ("vars", "vars"),
         *((k, arrays[k]) for k in ("z_guess", "z_nominal", "x_nominal", "resid_names",
                                     "assert_messages")),

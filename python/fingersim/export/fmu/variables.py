@@ -20,7 +20,7 @@ import numpy as np
 from .symbolic import symbolic_system
 
 __all__ = ["FmiVariable", "fmi_variables", "SOLVER_SETTINGS", "dependencies", "model_token",
-           "linearisation", "stiffness_ratio", "solver_starts", "STIFF_RATIO"]
+           "linearisation", "stiffness_ratio", "constant_jacobian", "solver_starts", "STIFF_RATIO"]
 
 #: runtime-owned parameters appended to every model with states:
 #: (name, index in the runtime's solver array, start, description)
@@ -33,8 +33,10 @@ SOLVER_SETTINGS = (
      "Rosenbrock method of order 3(2) with the exact Jacobian; 2 = the linearly implicit Euler "
      "method with extrapolation (order adaptive, the exact Jacobian once per step); 3 = the "
      "exponential Rosenbrock method exprb43 of order 4(3) (the linearisation integrated exactly, "
-     "the exact Jacobian once per step), for stiff models. The start value is chosen per model: "
-     "3 where the linearisation at the documented start is stiff (stiffness ratio above 1e4), else 0"),
+     "the exact Jacobian once per step; exact in one step where der(x) is affine in x with a "
+     "constant Jacobian), for stiff models. The start value is chosen per model: 3 where the "
+     "linearisation at the documented start is stiff (stiffness ratio above 1e4) or der(x) is "
+     "affine in x (constant Jacobian, independent of t), else 0"),
 )
 
 #: stiffness ratio (largest over smallest nonzero decay rate of the linearisation at the
@@ -75,14 +77,38 @@ def stiffness_ratio(model):
     return float(rates.max() / rates.min()) if rates.size else 1.0
 
 
+def constant_jacobian(model, system=None):
+    """True if d der(x) / d x (z eliminated) depends on the parameters only: der(x) is affine in x.
+
+    With inputs held over a step and der(x) independent of t, the exponential method
+    (cs_method 3) is then exact in one step, x + h phi_1(h J) der(x), and the runtime keeps
+    phi_1(h J) while the step and the parameters stay the same.
+    """
+    s = system or symbolic_system(model)
+    if not s["x"].numel() or not s["xdot"].numel():
+        return False
+    seeds = ca.vertcat(s["du"], s["dp"])
+    dxdot = ca.substitute(s["dxdot"], seeds, ca.DM.zeros(seeds.numel(), 1))
+    jac = ca.jacobian(dxdot, s["dx"])
+    return not ca.depends_on(jac, ca.vertcat(s["t"], s["x"], s["u"], s["z"], s["xd"]))
+
+
 def solver_starts(model):
     """Start values of the solver settings of ``model`` (name -> value).
 
-    ``cs_method`` is the stiff method (3) where :func:`stiffness_ratio` exceeds
-    :data:`STIFF_RATIO`, else Dormand-Prince (0); ``cs_rtol`` is 1e-10.
+    ``cs_method`` is the exponential method (3) where :func:`stiffness_ratio`
+    exceeds :data:`STIFF_RATIO` or where der(x) is affine in x with a constant
+    Jacobian (:func:`constant_jacobian`) and independent of t, so that method is
+    exact in one step (not where der(x) depends on no state at all: that is
+    integrated exactly by any method); else Dormand-Prince (0); ``cs_rtol`` is 1e-10.
     """
     out = {name: start for name, _, start, _ in SOLVER_SETTINGS}
-    if model.states and stiffness_ratio(model) > STIFF_RATIO:
+    if not model.states:
+        return out
+    s = symbolic_system(model)
+    depends_on_x = ca.depends_on(s["xdot"], ca.vertcat(s["x"], s["z"]))
+    linear = depends_on_x and not ca.depends_on(s["xdot"], s["t"]) and constant_jacobian(model, s)
+    if linear or stiffness_ratio(model) > STIFF_RATIO:
         out["cs_method"] = METHOD_STIFF
     return out
 

@@ -92,6 +92,10 @@ typedef struct {
     int ode_const;                 /* 1: ode depends on none of t, x, z (CasADi sparsity), so it is
                                       constant between the samples of u and xd: the co-simulation
                                       step integrates it exactly, x += h * xdot */
+    int jac_const;                 /* 1: d xdot / d x (z eliminated) depends on p only (CasADi
+                                      sparsity): der(x) is affine in x, so where it also does not
+                                      depend on t the exponential method (cs_method 3) is exact in
+                                      one step and keeps phi_1(h J) while h and p are unchanged */
     int nvars;
     const fm_variable *vars;       /* sorted by value reference, vars[0] is time */
 

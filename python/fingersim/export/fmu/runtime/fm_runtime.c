@@ -100,6 +100,10 @@ struct fm_instance {
     double *xp_a, *xp_t, *xp_phi[FM_XP_P + 1], *xp_e[FM_XP_LEVELS + 1], *xp_x, *xp_y, *xp_b;
     double *xp_f, *xp_w, *xp_d2, *xp_d3, *xp_u, *xp_d;
     int xp_s;                   /* squarings s of the current h J~ */
+    /* models with a constant Jacobian (fm_model.jac_const): phi_1(h J) (nx x nx) for the
+     * step xp_h and the parameters xp_p it was computed with; xp_cached 0: none */
+    double *xp_phi1, *xp_p, xp_h;
+    int xp_cached;
     long n_accepted, n_rejected, n_jac;   /* statistics of the current fm_do_step */
     double *dx, *du, *dp, *dxdot, *dy, *bx, *bu, *bp;
 
@@ -786,7 +790,8 @@ fm_instance *fm_instantiate(int fmi, fm_type type, const char *func, const char 
        + 3u * m->nx + m->np + m->nz + (size_t)m->nb                   /* anc_x xk x_default anc_p anc_z bv */
        + (2u * FM_EX_COLS + 3u) * m->nx                               /* ex_row[][], ex_y ex_d ex_f */
        + (2u + FM_XP_P + FM_XP_LEVELS + 1u) * (size_t)(m->nx + 1) * (size_t)(m->nx + 1)  /* xp_ matrices */
-       + (3u * FM_XP_P + 6u) * (size_t)(m->nx + 1);                  /* xp_x xp_y xp_b, xp_ vectors */
+       + (3u * FM_XP_P + 6u) * (size_t)(m->nx + 1)                   /* xp_x xp_y xp_b, xp_ vectors */
+       + (size_t)m->nx * (size_t)m->nx + m->np;                       /* xp_phi1 xp_p */
     I->name = (char *)fm_alloc(cb, strlen(instance_name) + 1, 1);
     I->block = (double *)fm_alloc(cb, nd, sizeof(double));
     I->vx = (const fm_variable **)fm_alloc(cb, 2u * m->nx + m->nu + m->np + m->ny + m->nd,
@@ -834,6 +839,8 @@ fm_instance *fm_instantiate(int fmi, fm_type type, const char *func, const char 
         TAKE(I->xp_x, n1 * FM_XP_P); TAKE(I->xp_y, n1 * FM_XP_P); TAKE(I->xp_b, n1 * FM_XP_P);
         TAKE(I->xp_f, n1); TAKE(I->xp_w, n1); TAKE(I->xp_d2, n1); TAKE(I->xp_d3, n1); TAKE(I->xp_u, n1);
         TAKE(I->xp_d, n1);
+        TAKE(I->xp_phi1, (size_t)m->nx * (size_t)m->nx); TAKE(I->xp_p, m->np);
+        I->xp_cached = 0;
     }
 #undef TAKE
 
@@ -1724,7 +1731,11 @@ static int integrate_ex(fm_instance *I, double tend) {
  *     U2 = x + (h/2) phi_1(h J / 2) f(x),         D2 = g(U2) - g(x),
  *     U3 = x + h phi_1(h J) (f(x) + D2),           D3 = g(U3) - g(x),
  *     x_new = x + h phi_1(h J) f(x) + h phi_3(h J) (16 D2 - 2 D3) + h phi_4(h J) (-48 D2 + 12 D3),
- * and the error estimate (x_new minus the embedded solution) h phi_4(h J) (-48 D2 + 12 D3).
+ * and the error estimate (x_new minus an embedded solution of order 3) h phi_1(h J) (D3 - 4 D2):
+ * the published embedded method (b2 = 16 phi_3, b3 = -2 phi_3) gives 12 h phi_4(h J) (D3 - 4 D2);
+ * any b2 - 4 d, b3 + d keeps the order-3 condition b2 / 8 + b3 / 2 = phi_3, and d = phi_1 makes
+ * the estimate the first column of the block that gives x_new (no fourth product; within
+ * 0.6-1.7x of the published estimate over the FingerDynamics benchmark).
  * The linear part of the model is integrated exactly: a model that is linear
  * with constant inputs over the step is solved to rounding in one step, and
  * the step size is limited by the nonlinearity only, not by the stiffness.
@@ -1740,16 +1751,29 @@ static int integrate_ex(fm_instance *I, double tend) {
 #define FM_XP_THETA 1.0   /* |A / 2^s|_1 bound of the Taylor polynomial */
 #define FM_XP_TAYLOR 15   /* its degree: phi_4's truncation below 1e-16 relative at FM_XP_THETA */
 
-/* c = a b, n x n column major (c distinct from a and b). */
+/* c = a b, n x n column major (c distinct from a and b); two columns of c per pass
+ * over a (each element of a loaded once for both). */
 static void mat_mul(const double *restrict a, const double *restrict b, double *restrict c, int n) {
     int i, j, k;
-    for (j = 0; j < n; j++) {
+    for (j = 0; j + 1 < n; j += 2) {
+        double *restrict c0 = c + (size_t)j * n, *restrict c1 = c0 + n;
+        for (i = 0; i < n; i++) c0[i] = c1[i] = 0;
+        for (k = 0; k < n; k++) {
+            const double *restrict ak = a + (size_t)k * n;
+            double b0 = b[k + (size_t)j * n], b1 = b[k + (size_t)(j + 1) * n];
+            for (i = 0; i < n; i++) {
+                double av = ak[i];
+                c0[i] += av * b0;
+                c1[i] += av * b1;
+            }
+        }
+    }
+    if (j < n) {
         double *restrict cj = c + (size_t)j * n;
         for (i = 0; i < n; i++) cj[i] = 0;
         for (k = 0; k < n; k++) {
-            double bkj = b[k + (size_t)j * n];
             const double *restrict ak = a + (size_t)k * n;
-            if (bkj == 0) continue;
+            double bkj = b[k + (size_t)j * n];
             for (i = 0; i < n; i++) cj[i] += ak[i] * bkj;
         }
     }
@@ -1855,8 +1879,9 @@ static int xp_prepare(fm_instance *I, int n, double t, double h) {
 
 /* w = sum_{k=1}^{p} phi_k(A / 2^(s-L)) b_k, b_k = b[(k-1) n ..], A / 2^s as
  * prepared (L <= s squarings of the augmented block; L = s: phi_k(A)), through
- * the balanced matrix: D phi_k(D^-1 A D / 2^(s-L)) D^-1 b_k. */
-static void xp_apply(fm_instance *I, int n, const double *b, int p, int L, double *w) {
+ * the balanced matrix: D phi_k(D^-1 A D / 2^(s-L)) D^-1 b_k; and, if w0 is not
+ * NULL, w0 = phi_1(A / 2^(s-L)) b_p (the block's first column). */
+static void xp_apply(fm_instance *I, int n, const double *b, int p, int L, double *w, double *w0) {
     double *x = I->xp_x, *y = I->xp_y, inv[FM_XP_P], bscale = ldexp(1.0, -L), tau;
     int c, j, r, lev;
     inv[0] = 1;
@@ -1885,6 +1910,7 @@ static void xp_apply(fm_instance *I, int n, const double *b, int p, int L, doubl
         memcpy(x, y, (size_t)n * p * sizeof(double));
     }
     for (r = 0; r < n; r++) w[r] = I->xp_d[r] * x[(size_t)(p - 1) * n + r];
+    if (w0) for (r = 0; r < n; r++) w0[r] = I->xp_d[r] * x[r];   /* first column: phi_1 b_p */
 }
 
 /* d = f(t + c h, u) - f(t, x) - J~ (u~ - x~) for a stage point u (nx) at t + c h; in the
@@ -1926,13 +1952,13 @@ static int xp_step(fm_instance *I, double t, double h, double *err) {
     if (n > nx) I->xp_f[nx] = 1;
     /* U2 = x + phi_1(h J / 2) (h / 2) f */
     for (i = 0; i < n; i++) b[i] = 0.5 * h * I->xp_f[i];
-    xp_apply(I, n, b, 1, s - 1, I->xp_w);
+    xp_apply(I, n, b, 1, s - 1, I->xp_w, NULL);
     for (i = 0; i < nx; i++) I->xs[i] = I->x[i] + I->xp_w[i];
     if (evaluate_stage(I, t + 0.5 * h, I->xs, I->zs, I->ros_f)) return 1;
     xp_defect(I, n, I->xs, I->ros_f, 0.5 * h, I->xp_d2);
     /* U3 = x + phi_1(h J) h (f + D2) */
     for (i = 0; i < n; i++) b[i] = h * (I->xp_f[i] + I->xp_d2[i]);
-    xp_apply(I, n, b, 1, s, I->xp_w);
+    xp_apply(I, n, b, 1, s, I->xp_w, NULL);
     for (i = 0; i < nx; i++) I->xs[i] = I->x[i] + I->xp_w[i];
     if (evaluate_stage(I, t + h, I->xs, I->zs, I->ros_f)) return 1;
     xp_defect(I, n, I->xs, I->ros_f, h, I->xp_d3);
@@ -1943,11 +1969,13 @@ static int xp_step(fm_instance *I, double t, double h, double *err) {
         b[2 * n + i] = h * (16 * I->xp_d2[i] - 2 * I->xp_d3[i]);
         b[3 * n + i] = h * (-48 * I->xp_d2[i] + 12 * I->xp_d3[i]);
     }
-    xp_apply(I, n, b, 4, s, I->xp_w);
-    for (i = 0; i < nx; i++) I->x5[i] = I->x[i] + I->xp_w[i];
-    /* error: phi_4(h J) h (-48 D2 + 12 D3) */
-    memset(b, 0, 3u * (size_t)n * sizeof(double));
-    xp_apply(I, n, b, 4, s, I->xp_w);
+    /* ... and the error estimate phi_1(h J) h (D3 - 4 D2) = phi_1(h J) b_4 / 12, the block's
+     * first column (I->xp_d2 reused) */
+    xp_apply(I, n, b, 4, s, I->xp_w, I->xp_d2);
+    for (i = 0; i < nx; i++) {
+        I->x5[i] = I->x[i] + I->xp_w[i];
+        I->xp_d2[i] /= 12;
+    }
     for (i = 0; i < nx; i++) {
         double sc = atol_of(I, i) + I->s[FM_SOLVER_RTOL] * fmax(fabs(I->x[i]), fabs(I->x5[i]));
         if (!isfinite(I->x5[i])) {
@@ -1955,9 +1983,52 @@ static int xp_step(fm_instance *I, double t, double h, double *err) {
                      xname(I, i, buf, sizeof buf), t, h);
             return 1;
         }
-        sum += (I->xp_w[i] / sc) * (I->xp_w[i] / sc);
+        sum += (I->xp_d2[i] / sc) * (I->xp_d2[i] / sc);
     }
     *err = sqrt(sum / nx);
+    return 0;
+}
+
+/* exprb43 for a model with a constant Jacobian whose der(x) does not depend on t: with
+ * f(x) = J x + c over the step (inputs held), D2 = D3 = 0 and the method is the exact
+ * solution x + h phi_1(h J) f(x) of the whole interval in one step. phi_1(h J) is computed
+ * (columns phi_1(h J) e_j, scaling and squaring as in xp_step) when h or the parameters
+ * changed, else reused (h counts as unchanged within the rounding of tend - t, the
+ * rounding the time grid itself has). Returns 1 with I->msg on failure; -1 if h J is too large for
+ * the squarings (the caller then takes the general steps). */
+static int integrate_xp_linear(fm_instance *I, double tend) {
+    const fm_model *m = I->m;
+    int nx = m->nx, i, j;
+    double h = tend - I->t;
+    char buf[32];
+    if (!I->xp_cached || fabs(I->xp_h - h) > 4 * DBL_EPSILON * fmax(fabs(tend), fabs(I->t)) ||
+        memcmp(I->xp_p, I->p, (size_t)m->np * sizeof(double))) {
+        if (jacobian(I, I->t, I->x, I->z)) return 1;
+        for (i = 0; i < nx * nx; i++) I->xp_a[i] = h * I->jac[i];
+        xp_balance(I, nx);
+        if (xp_prepare(I, nx, I->t, h)) return -1;
+        for (j = 0; j < nx; j++) {
+            memset(I->xp_b, 0, (size_t)nx * sizeof(double));
+            I->xp_b[j] = 1;
+            xp_apply(I, nx, I->xp_b, 1, I->xp_s, I->xp_phi1 + (size_t)j * nx, NULL);
+        }
+        I->xp_h = h;
+        memcpy(I->xp_p, I->p, (size_t)m->np * sizeof(double));
+        I->xp_cached = 1;
+    }
+    for (i = 0; i < nx; i++) I->xp_w[i] = I->xp_h * I->xdot[i];   /* f(t, x): I is up to date */
+    mat_vec(I->xp_phi1, I->xp_w, I->x5, nx, 0);
+    for (i = 0; i < nx; i++) {
+        I->x5[i] += I->x[i];
+        if (!isfinite(I->x5[i])) {
+            snprintf(I->msg, sizeof I->msg, "%s is not finite after an exponential step at t = %g with h = %g",
+                     xname(I, i, buf, sizeof buf), I->t, h);
+            return 1;
+        }
+    }
+    memcpy(I->x, I->x5, (size_t)nx * sizeof(double));
+    I->n_accepted++;
+    I->t = tend;
     return 0;
 }
 
@@ -1971,7 +2042,13 @@ static int integrate(fm_instance *I, double tend) {
         I->t = tend;
         return 0;
     }
-    if (I->s[FM_SOLVER_METHOD] == 3) return integrate_one_step(I, tend, xp_step, 4, 1);   /* exprb43 */
+    if (I->s[FM_SOLVER_METHOD] == 3) {                                                    /* exprb43 */
+        if (I->m->jac_const && !I->m->ode_uses_t) {
+            int r = integrate_xp_linear(I, tend);
+            if (r >= 0) return r;
+        }
+        return integrate_one_step(I, tend, xp_step, 4, 1);
+    }
     if (I->s[FM_SOLVER_METHOD] == 2) return integrate_ex(I, tend);
     if (I->s[FM_SOLVER_METHOD] == 1) return integrate_one_step(I, tend, ros_step, 3, 0);  /* RODAS3 */
     return integrate_dp(I, tend);
