@@ -341,3 +341,31 @@ def test_dc_motor_methods_against_reference(fmu_dir, method, rtol):
     w = [v.name for v in m.states].index("omega_motor")
     assert np.max(np.abs(got[:, w] - ref[:, w])) <= 1e-8
     assert np.max(np.abs(ref[:, w])) > 500
+
+
+def test_exponential_method_with_implicit_unknowns_in_the_derivatives(tmp_path):
+    """cs_method 3 where der(x) depends on an implicit unknown (Newton, no closed form): the
+    stages solve z and the Jacobian eliminates it; against Radau at rtol 1e-12 within 1e-10."""
+    from scipy.integrate import solve_ivp
+    from scipy.optimize import brentq
+    m = Model("Zed", "an implicit unknown in the derivatives")
+    x = m.add_state("x", 1.0, "1", "the state")
+    z = m.add_implicit("z", 1.0, "1", "the unknown")
+    m.add_residual(z + z ** 3 - x, "z + z^3 = x")
+    m.set_derivative("x", -500.0 * z)
+    m.add_output("z_out", z, "1", "z")
+    md, fmu, vr = _slave(build_fmu(m.validate(), 3, tmp_path / "Zed.fmu"))
+    fmu.enterInitializationMode(startTime=0.0)
+    fmu.setFloat64([vr["cs_method"], vr["cs_rtol"]], [3.0, 1e-10])
+    fmu.exitInitializationMode()
+    got = []
+    for k in range(20):
+        fmu.doStep(k * 0.01, 0.01)
+        got.append(fmu.getFloat64([vr["x"]])[0])
+    fmu.freeInstance()
+
+    def zeta(v):
+        return brentq(lambda w: w + w ** 3 - v, -10, 10)
+    ref = solve_ivp(lambda t, s: [-500.0 * zeta(s[0])], (0, 0.2), [1.0], method="Radau", rtol=1e-12,
+                    atol=1e-15, t_eval=0.01 * np.arange(1, 21)).y[0]
+    assert np.max(np.abs(np.array(got) - ref)) <= 1e-10
