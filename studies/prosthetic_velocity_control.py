@@ -28,6 +28,8 @@ Writes ``report.md``, ``metrics.json``, CSVs and PNG figures to the output
 folder. Run with ``fingersim study prosthetic_velocity_control``.
 """
 
+from __future__ import annotations
+
 import math
 import time
 from dataclasses import asdict, dataclass
@@ -39,12 +41,13 @@ from fingersim import control as fc
 from fingersim import designs as presets
 from fingersim import loops
 from fingersim.anthropometry import LINKAGE_DESIGN_LENGTH_MM, linkage_scale
+from fingersim.control.metrics import cut_at_crossing, tip_speed_metrics
 from fingersim.cosim import System
 from fingersim.disturbance import decay, insert_additive, pulse_times, pulse_train
 from fingersim.export.fmu.builder import build_fmu
 from fingersim.fmurun import fmu_path
 from fingersim.models import linkage, sources
-from fingersim.results import write_csv as _write_csv
+from fingersim.results import write_csv
 from fingersim.runner import StudyResult
 
 # ------------------------------------------------------------------ the numbers
@@ -133,13 +136,8 @@ class Profile:
 
 
 def stroke_length(scale=1.0, n=401):
-    """Tip path (m) from ALPHA_START to ALPHA_CONTACT: integral of |J3| d alpha (Simpson)."""
-    lin = fc.Linearizer(linkage.build(scale=scale))
-    a = np.linspace(ALPHA_CONTACT, ALPHA_START, n)
-    j = np.array([presets.tip_speed_gain(x, lin) for x in a])
-    w = np.ones(n)
-    w[1:-1:2], w[2:-1:2] = 4.0, 2.0
-    return float((a[1] - a[0]) / 3.0 * np.sum(w * j))
+    """Tip path (m) from ALPHA_START to ALPHA_CONTACT (:func:`fingersim.designs.tip_path_length`)."""
+    return presets.tip_path_length(ALPHA_CONTACT, ALPHA_START, linkage.build(scale=scale), n)
 
 
 def plan_profile(path_length):
@@ -294,62 +292,18 @@ def case_columns(res):
 
 def cut_at_contact(cols):
     """Keep the rows up to and including the first with alpha <= ALPHA_CONTACT; contact instant by interpolation."""
-    a = cols["alpha_rad"]
-    idx = np.flatnonzero(a <= ALPHA_CONTACT)
-    if not len(idx):
-        raise RuntimeError(f"the stroke did not reach alpha = {ALPHA_CONTACT} rad "
-                           f"(alpha = {a[-1]:.4f} rad at t = {cols['time_s'][-1]:.3f} s)")
-    k = int(idx[0])
-    w = (a[k - 1] - ALPHA_CONTACT) / (a[k - 1] - a[k])
-    t_c = cols["time_s"][k - 1] + w * (cols["time_s"][k] - cols["time_s"][k - 1])
-    v_c = cols["V3_m_s"][k - 1] + w * (cols["V3_m_s"][k] - cols["V3_m_s"][k - 1])
-    return {n: c[:k + 1] for n, c in cols.items()}, float(t_c), float(v_c)
-
-
-def _settling(t, y, final, t_from, t_to):
-    """Time from t_from until |y - final| stays within the band (up to t_to)."""
-    sel = (t >= t_from) & (t <= t_to)
-    ts, ys = t[sel], y[sel]
-    out = np.flatnonzero(np.abs(ys - final) > SETTLING_BAND * abs(final))
-    if not len(out):
-        return 0.0
-    if out[-1] == len(ts) - 1:
-        return float("inf")
-    return float(ts[out[-1] + 1] - t_from)
+    cut, t_c, at = cut_at_crossing(cols, "alpha_rad", ALPHA_CONTACT)
+    return cut, t_c, at["V3_m_s"]
 
 
 def metrics_of(cols, profile, t_contact, v_contact):
-    """Tracking metrics of one case (speeds in mm/s) from its CSV columns."""
-    t, r, y, c = cols["time_s"], cols["reference_m_s"], cols["V3_m_s"], cols["command_V"]
-    e = (r - y) * 1e3
+    """Tracking metrics of one case (speeds in mm/s) from its CSV columns (:func:`tip_speed_metrics`)."""
     t1, t2 = profile.t1, profile.t_contact_phase
-    app = t < t1
-    con = (t >= t2) & (t <= t_contact)
-    rms = {"approach": float(np.sqrt(np.mean(e[app] ** 2))),
-           "transition": float(np.sqrt(np.mean(e[(t >= t1) & (t < t2)] ** 2))),
-           "contact": float(np.sqrt(np.mean(e[con] ** 2))),
-           "overall": float(np.sqrt(np.mean(e ** 2)))}
-    over_up = max(0.0, (np.max(y[app]) - V_APPROACH) / V_APPROACH * 100.0)
-    under = max(0.0, (V_CONTACT - np.min(y[t >= t1])) / (V_APPROACH - V_CONTACT) * 100.0)
-    settle = {"ramp_up": _settling(t, y, V_APPROACH, 0.0, t1),
-              "transition": _settling(t, y, V_CONTACT, t1, t_contact)}
-    settled = ((t >= STEADY_AFTER) & app) | ((t >= t1 + STEADY_AFTER) & (t <= t_contact))
-    return {
-        "t1_s": t1, "t_contact_phase_s": t2, "t_planned_contact_s": profile.t_planned_contact,
-        "t_contact_s": t_contact,
-        "contact_phase_duration_s": t_contact - t2,
-        "rms_tracking_error_mm_s": rms,
-        "max_abs_error_mm_s": {"approach": float(np.max(np.abs(e[app]))), "contact": float(np.max(np.abs(e[con])))},
-        "contact_speed_mm_s": v_contact * 1e3,
-        "contact_phase_mean_speed_mm_s": float(np.mean(y[con]) * 1e3),
-        "overshoot_pct": {"ramp_up": float(over_up), "transition": float(under)},
-        "settling_time_s": settle,
-        "max_abs_error_steady_mm_s": float(np.max(np.abs(e[settled]))),
-        "peak_command_V": float(np.max(np.abs(c))),
-        "tip_travel_mm": float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)) * 1e3),
-        # the integral of r - V3 up to the contact instant: the tip's position lag behind the plan
-        "position_lag_at_contact_mm": float(np.sum(0.5 * (e[1:] + e[:-1]) * np.diff(t))),
-    }
+    m = tip_speed_metrics(cols["time_s"], cols["reference_m_s"], cols["V3_m_s"], cols["command_V"], t1, t2,
+                          t_contact, V_APPROACH, V_CONTACT, SETTLING_BAND, STEADY_AFTER)
+    return {"t1_s": t1, "t_contact_phase_s": t2, "t_planned_contact_s": profile.t_planned_contact,
+            "t_contact_s": t_contact, "contact_phase_duration_s": t_contact - t2,
+            "contact_speed_mm_s": v_contact * 1e3, **m}
 
 
 def check_claims(m):
@@ -370,8 +324,8 @@ def _design_for(designs, design, size):
     return designs["fixed"] if design == "fixed" else designs[f"scheduled_{size}"]
 
 
-def linear_analysis(designs, fingers):
-    """Closed-loop pole radii, stability margins at the stroke ends, over every design and size."""
+def pole_analysis(designs, fingers):
+    """Closed-loop pole radii of every design at its points, midpoints and over the stroke, and the largest."""
     grid = np.linspace(ALPHA_CONTACT, ALPHA_START, 25)
     poles = {}
     worst = 0.0
@@ -382,231 +336,96 @@ def linear_analysis(designs, fingers):
             entry["midpoints"] = d.settings["midpoint_pole_radius"]
         sizes = list(SIZES) if key == "fixed" else [key.split("_")[1]]
         for size in sizes:
-            radii = []
-            for a in grid:
-                sys = fc.closed_loop(d, presets.prosthetic_plant(a, finger=fingers[size]),
-                                     schedule=a if d.scheduled else None)
-                radii.append([float(a), float(np.max(np.abs(sys.poles())))])
-            entry[f"grid_{size}"] = radii
+            entry[f"grid_{size}"] = presets.prosthetic_pole_radii(d, grid, fingers[size])
         worst = max(worst, max(r for _, r in entry["points"]),
                     max((r for _, r in entry.get("midpoints", [])), default=0.0),
                     max(r for k, v in entry.items() if k.startswith("grid_") for _, r in v))
         poles[key] = entry
-    margins = []
-    for size in SIZES:
-        for design in DESIGNS:
-            d = _design_for(designs, design, size)
-            for a in (ALPHA_CONTACT, ALPHA_START):
-                mg = d.margins(presets.prosthetic_plant(a, finger=fingers[size]), a)
-                T = np.arange(0, 0.5 + TS / 2, TS)
-                step = d.simulate(T, np.ones_like(T), presets.prosthetic_plant(a, finger=fingers[size]),
-                                  schedule=a if d.scheduled else None).outputs[0]
-                margins.append({"size": size, "design": design, "alpha": a,
-                                "tip_speed_gain_mm_rad": presets.tip_speed_gain(a, fingers[size]) * 1e3,
-                                **mg,
-                                # area between 1 and the unit step response: the speed error per unit
-                                # slope of a reference ramp (s), i.e. the loop's lag behind a ramp
-                                "ramp_lag_ms": float(TS * np.sum(1.0 - step) * 1e3)})
-    return poles, float(worst), margins
+    return poles, float(worst)
 
 
-# ------------------------------------------------------------------ output helpers
+def margin_table(designs, fingers):
+    """Stability margins and ramp lag of every design and size at the stroke ends (:func:`prosthetic_margins`)."""
+    return [{"size": size, "design": design, "alpha": a,
+             **presets.prosthetic_margins(_design_for(designs, design, size), a, fingers[size])}
+            for size in SIZES for design in DESIGNS for a in (ALPHA_CONTACT, ALPHA_START)]
+
+
+# ------------------------------------------------------------------ runs
 def _case_key(design, size):
     return f"{design}_{size}"
 
 
-def _figures(out, cases, designs, fingers, conv, profiles):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    colors = {"paper": "C0", "M50": "C1", "F50": "C2"}
-    styles = {"fixed": "--", "scheduled": "-"}
-    # time responses
-    fig, ax = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
-    for key, (cols, _) in cases.items():
-        design, size = key.split("_")
-        t = cols["time_s"]
-        lab = f"{design}, {SIZES[size][0]}"
-        ax[0].plot(t, cols["V3_m_s"] * 1e3, styles[design], color=colors[size], lw=1, label=lab)
-        ax[1].plot(t, cols["command_V"], styles[design], color=colors[size], lw=1)
-        ax[2].plot(t, cols["alpha_rad"], styles[design], color=colors[size], lw=1)
-        if design == "scheduled":
-            ax[0].plot(t, cols["reference_m_s"] * 1e3, ":", color="k", lw=0.8)
-    ax[0].set_ylabel("tip speed V3 (mm/s)")
-    ax[0].legend(fontsize=7, loc="upper right")
-    ax[0].set_title("Grasp profile (dotted: references), fixed (dashed) vs scheduled (solid)")
-    ax[1].set_ylabel("motor voltage (V)")
-    ax[2].set_ylabel("crank angle alpha (rad)")
-    ax[2].axhline(ALPHA_CONTACT, color="k", lw=0.5)
-    ax[2].set_xlabel("time (s)")
-    fig.tight_layout()
-    fig.savefig(out / "fig_time_responses.png", dpi=120)
-    plt.close(fig)
-
-    # tracking errors
-    fig, ax = plt.subplots(2, 1, figsize=(8, 6.5))
-    for key, (cols, m) in cases.items():
-        design, size = key.split("_")
-        t = cols["time_s"]
-        e = (cols["reference_m_s"] - cols["V3_m_s"]) * 1e3
-        ax[0].plot(t, e, styles[design], color=colors[size], lw=1, label=f"{design}, {SIZES[size][0]}")
-        sel = t >= m["t1_s"] - 0.05
-        ax[1].plot(t[sel] - m["t1_s"], cols["V3_m_s"][sel] * 1e3, styles[design], color=colors[size], lw=1)
-    ax[0].set_ylabel("tracking error r - V3 (mm/s)")
-    ax[0].set_xlabel("time (s)")
-    ax[0].legend(fontsize=7)
-    ax[1].axhspan(V_CONTACT * 1e3 * (1 - SETTLING_BAND), V_CONTACT * 1e3 * (1 + SETTLING_BAND), color="0.85")
-    ax[1].set_ylabel("V3 (mm/s)")
-    ax[1].set_xlabel("time after the start of the transition t1 (s)")
-    ax[1].set_title("Transition to the contact speed (grey: 2 % band) until the contact instant")
-    fig.tight_layout()
-    fig.savefig(out / "fig_tracking_error.png", dpi=120)
-    plt.close(fig)
-
-    # Bode of the loop gains at the stroke ends, nominal finger
-    w = np.logspace(0, math.log10(math.pi / TS), 400)
-    fig, ax = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
-    for a, col in ((ALPHA_CONTACT, "C3"), (ALPHA_START, "C0")):
-        for design in DESIGNS:
-            d = _design_for(designs, design, "paper")
-            resp = d.frequency_response(w, presets.prosthetic_plant(a, finger=fingers["paper"]), a, loop="open")
-            mag, ph = np.abs(resp.complex).ravel(), np.unwrap(np.angle(resp.complex).ravel())
-            ax[0].semilogx(w, 20 * np.log10(mag), styles[design], color=col, label=f"{design}, alpha = {a:.3f} rad")
-            ax[1].semilogx(w, np.degrees(ph), styles[design], color=col)
-    ax[0].axhline(0, color="k", lw=0.5)
-    ax[1].axhline(-180, color="k", lw=0.5)
-    ax[0].set_ylabel("|L| (dB)")
-    ax[1].set_ylabel("phase (deg)")
-    ax[1].set_xlabel("frequency (rad/s)")
-    ax[0].set_title("Loop gain at the plant input, paper-size finger, stroke ends")
-    ax[0].legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "fig_bode_loop_gains.png", dpi=120)
-    plt.close(fig)
-
-    # linear step responses at the stroke ends
-    T = np.arange(0, 0.2 + TS / 2, TS)
-    fig, ax = plt.subplots(1, 2, figsize=(9, 3.8), sharey=True)
-    for i, size in enumerate(("M50", "F50")):
-        for a, col in ((ALPHA_CONTACT, "C3"), (ALPHA_START, "C0")):
-            for design in DESIGNS:
-                d = _design_for(designs, design, size)
-                res = d.simulate(T, np.ones_like(T), presets.prosthetic_plant(a, finger=fingers[size]),
-                                 schedule=a if d.scheduled else None)
-                ax[i].plot(T, res.outputs[0], styles[design], color=col, label=f"{design}, alpha = {a:.3f}")
-        ax[i].set_title(f"unit step of the reference, {SIZES[size][0]}", fontsize=9)
-        ax[i].set_xlabel("time (s)")
-    ax[0].set_ylabel("V3 / reference")
-    ax[0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "fig_step_responses.png", dpi=120)
-    plt.close(fig)
-
-    # tip-speed gain along the stroke
-    fig, ax = plt.subplots(figsize=(6.4, 4))
-    a = np.linspace(ALPHA_CONTACT, ALPHA_START, 60)
-    for size, (lab, _) in SIZES.items():
-        ax.plot(a, [presets.tip_speed_gain(x, fingers[size]) * 1e3 for x in a], color=colors[size], label=lab)
-    ax.axvline(ALPHA_FIXED, color="k", ls="--", lw=0.8, label="fixed design point")
-    for v in designs["scheduled_paper"].values:
-        ax.axvline(v, color="0.7", lw=0.5)
-    ax.set_xlabel("crank angle alpha (rad)")
-    ax.set_ylabel("|J3| (mm/rad)")
-    ax.set_title("Tip-speed gain (grey: scheduling points)")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "fig_tip_speed_gain.png", dpi=120)
-    plt.close(fig)
-
-    # co-simulation vs monolithic
-    fig, ax = plt.subplots(figsize=(6.4, 4))
-    for name, rows in conv.items():
-        h = np.array([r["h"] for r in rows]) * 1e3
-        ax.loglog(h, [r["alpha"] for r in rows], "o-", label=f"{name}: max |d alpha| (rad)")
-        ax.loglog(h, [r["V3"] for r in rows], "s--", label=f"{name}: max |d V3| (m/s)")
-    ax.loglog(h, rows[0]["alpha"] * h / h[0], "k:", lw=0.8, label="first order")
-    ax.set_xlabel("communication step h (ms), controller at 1 ms")
-    ax.set_ylabel("co-simulation - monolithic")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "fig_cosim_convergence.png", dpi=120)
-    plt.close(fig)
+def _controller_key(design, size):
+    return "fixed" if design == "fixed" else f"scheduled_{size}"
 
 
-# ------------------------------------------------------------------ main
-def main(out_dir, fmu_dir="fmu"):
-    t_start = time.time()
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    fmu_dir = Path(fmu_dir)
-    for name in ("DCMotor", "UnderactuatedFinger"):
-        for v in (2, 3):
-            fmu_path(fmu_dir, name, v)      # a clear error if not built
-
-    designs = make_designs()
-    for key, d in designs.items():
-        d.save(out / f"design_{key}.json")
-    fmus = build_controller_fmus(designs, out / "fmu")
-    fingers = {size: fc.Linearizer(linkage.build(scale=s)) for size, (_, s) in SIZES.items()}
-    poles, worst, margins = linear_analysis(designs, fingers)
-
-    # the cases
-    cases, profiles, metrics_cases = {}, {}, {}
+def run_cases(out, fmu_dir, fmus):
+    """Every design on every finger size up to the contact instant: ``{key: (columns, metrics)}``, profiles."""
+    cases, profiles = {}, {}
     for size, (label, s) in SIZES.items():
         L = stroke_length(s)
         prof = plan_profile(L)
         profiles[size] = {"scale": s, "finger_length_mm": s * LINKAGE_DESIGN_LENGTH_MM, "stroke_tip_path_mm": L * 1e3,
                           **asdict(prof)}
         for design in DESIGNS:
-            key = _case_key(design, size)
-            dkey = "fixed" if design == "fixed" else f"scheduled_{size}"
+            key, dkey = _case_key(design, size), _controller_key(design, size)
             res = cosim(fmu_dir, fmus[(dkey, 2)], design == "scheduled", s, prof, prof.t_planned_contact + T_MARGIN)
             cols, t_c, v_c = cut_at_contact(case_columns(res))
-            _write_csv(out / f"case_{key}.csv", cols)
+            write_csv(out / f"case_{key}.csv", cols)
             m = metrics_of(cols, prof, t_c, v_c)
             m.update({"design": dkey, "size": size, "scale": s, "controller_fmu": str(fmus[(dkey, 2)].relative_to(out))})
             m["claims"] = {k: {"value": v, "bound": b, "ok": ok} for k, (v, b, ok) in check_claims(m).items()}
             cases[key] = (cols, m)
-            metrics_cases[key] = m
+    return cases, profiles
 
-    # time-varying check: the nonlinear loop's response to small voltage pulses along the stroke
-    tv = {}
-    for design in DESIGNS:
-        key = _case_key(design, "paper")
-        dkey = "fixed" if design == "fixed" else "scheduled_paper"
-        cols, mk = cases[key]
-        prof = plan_profile(profiles["paper"]["stroke_tip_path_mm"] * 1e-3)
-        times, window = pulse_times(mk["t_contact_s"], PULSES)
-        rp = cosim(fmu_dir, fmus[(dkey, 2)], design == "scheduled", 1.0, prof, prof.t_planned_contact + T_MARGIN,
-                   disturbance=pulse_train(times, PULSE_WIDTH_S, PULSE_AMPLITUDE_V))
-        n = len(cols["time_s"])
-        v = decay(cols["time_s"], cols["V3_m_s"], rp["finger.V3"][:n], times, window)
-        before = cols["time_s"] < times[0]
-        v.update({"amplitude_V": PULSE_AMPLITUDE_V, "width_s": PULSE_WIDTH_S, "signal": "tip speed V3 (m/s)",
-                  "alpha_at_pulse_rad": [float(np.interp(r["time_s"], cols["time_s"], cols["alpha_rad"]))
-                                         for r in v["pulses"]],
-                  "max_abs_difference_before_first_pulse": float(np.max(np.abs(rp["finger.V3"][:n][before]
-                                                                               - cols["V3_m_s"][before]))),
-                  "requirement_max_ratio": DECAY_REQUIREMENT, "holds": bool(v["max_ratio"] <= DECAY_REQUIREMENT)})
-        tv[key] = v
 
-    # FMI 3 cross-check of one case (the same run with the FMI 3 builds of all three FMUs)
-    prof = plan_profile(profiles["paper"]["stroke_tip_path_mm"] * 1e-3)
+def _paper_profile(profiles):
+    """The paper-size finger's profile, planned again from its recorded stroke."""
+    return plan_profile(profiles["paper"]["stroke_tip_path_mm"] * 1e-3)
+
+
+def time_varying_check(fmu_dir, fmus, cases, profiles, design):
+    """The nonlinear loop's response to small voltage pulses along the stroke (paper-size finger)."""
+    cols, mk = cases[_case_key(design, "paper")]
+    prof = _paper_profile(profiles)
+    times, window = pulse_times(mk["t_contact_s"], PULSES)
+    rp = cosim(fmu_dir, fmus[(_controller_key(design, "paper"), 2)], design == "scheduled", 1.0, prof,
+               prof.t_planned_contact + T_MARGIN, disturbance=pulse_train(times, PULSE_WIDTH_S, PULSE_AMPLITUDE_V))
+    n = len(cols["time_s"])
+    v = decay(cols["time_s"], cols["V3_m_s"], rp["finger.V3"][:n], times, window)
+    before = cols["time_s"] < times[0]
+    v.update({"amplitude_V": PULSE_AMPLITUDE_V, "width_s": PULSE_WIDTH_S, "signal": "tip speed V3 (m/s)",
+              "alpha_at_pulse_rad": [float(np.interp(r["time_s"], cols["time_s"], cols["alpha_rad"]))
+                                     for r in v["pulses"]],
+              "max_abs_difference_before_first_pulse": float(np.max(np.abs(rp["finger.V3"][:n][before]
+                                                                           - cols["V3_m_s"][before]))),
+              "requirement_max_ratio": DECAY_REQUIREMENT, "holds": bool(v["max_ratio"] <= DECAY_REQUIREMENT)})
+    return v
+
+
+def fmi3_check(fmu_dir, fmus, cases, profiles):
+    """The scheduled paper-size case with the FMI 3 builds of all three FMUs against the FMI 2 run."""
+    prof = _paper_profile(profiles)
     r3 = cosim(fmu_dir, fmus[("scheduled_paper", 3)], True, 1.0, prof, prof.t_planned_contact + T_MARGIN, version=3)
     r2_cols = cases["scheduled_paper"][0]
     n = len(r2_cols["time_s"])
-    fmi3_diff = {"V3_m_s": float(np.max(np.abs(r3["finger.V3"][:n] - r2_cols["V3_m_s"]))),
-                 "command_V": float(np.max(np.abs(r3["ctrl.command"][:n] - r2_cols["command_V"])))}
+    return {"V3_m_s": float(np.max(np.abs(r3["finger.V3"][:n] - r2_cols["V3_m_s"]))),
+            "command_V": float(np.max(np.abs(r3["ctrl.command"][:n] - r2_cols["command_V"])))}
 
-    # Python controller on the recorded co-simulation inputs (the FMU's commands)
+
+def python_replay(designs, cases):
+    """The Python controller on the recorded co-simulation inputs against the FMU's commands (max |difference|)."""
     replay = {}
     for key, (cols, m) in cases.items():
         d = designs[m["design"]]
         cmd = d.run(cols["reference_m_s"], cols["V3_m_s"], cols["alpha_rad"] if d.scheduled else None)
         replay[key] = float(np.max(np.abs(cmd - cols["command_V"])))
+    return replay
 
-    # co-simulation vs monolithic
+
+def monolithic_comparison(fmu_dir, designs, fmus):
+    """:func:`convergence` of both paper-size designs, and the loop without the hold block at h = Ts/4."""
     conv, conv_extra = {}, {}
     for dkey in ("fixed", "scheduled_paper"):
         rows, mres = convergence(fmu_dir, designs[dkey], fmus[(dkey, 2)], 1.0)
@@ -617,54 +436,232 @@ def main(out_dir, fmu_dir="fmu"):
                               TS / 4, hold=False), TS / 4)
         conv_extra[dkey] = {"h": TS / 4, "V3": float(np.max(np.abs(nh["finger.V3"] - mres["V3"]))),
                             "alpha": float(np.max(np.abs(nh["finger.alpha"] - mres["alpha"])))}
-    _write_csv(out / "cosim_vs_monolithic.csv",
-               {"design_fixed0_scheduled1": [0 if k == "fixed" else 1 for k in conv for _ in conv[k]],
-                "h_s": [r["h"] for k in conv for r in conv[k]],
-                "max_abs_dV3_m_s": [r["V3"] for k in conv for r in conv[k]],
-                "max_abs_dalpha_rad": [r["alpha"] for k in conv for r in conv[k]],
-                "max_abs_dcommand_V": [r["command"] for k in conv for r in conv[k]]}, fmt="%.10g")
-    _write_csv(out / "stability_margins.csv",
-               {k: [r[k] if not isinstance(r[k], str) else (list(SIZES).index(r[k]) if k == "size" else
-                                                            DESIGNS.index(r[k])) for r in margins]
-                for k in margins[0]}, fmt="%.10g")
+    return conv, conv_extra
 
-    _figures(out, cases, designs, fingers, conv, profiles)
 
+def _write_tables(out, conv, margins):
+    """``cosim_vs_monolithic.csv`` and ``stability_margins.csv`` (sizes and designs as their indices)."""
+    write_csv(out / "cosim_vs_monolithic.csv",
+              {"design_fixed0_scheduled1": [0 if k == "fixed" else 1 for k in conv for _ in conv[k]],
+               "h_s": [r["h"] for k in conv for r in conv[k]],
+               "max_abs_dV3_m_s": [r["V3"] for k in conv for r in conv[k]],
+               "max_abs_dalpha_rad": [r["alpha"] for k in conv for r in conv[k]],
+               "max_abs_dcommand_V": [r["command"] for k in conv for r in conv[k]]}, fmt="%.10g")
+    write_csv(out / "stability_margins.csv",
+              {k: [r[k] if not isinstance(r[k], str) else (list(SIZES).index(r[k]) if k == "size" else
+                                                           DESIGNS.index(r[k])) for r in margins]
+               for k in margins[0]}, fmt="%.10g")
+
+
+# ------------------------------------------------------------------ main
+def main(out_dir, fmu_dir="fmu"):
+    """Run the study and write its results to ``out_dir``; return the metrics."""
+    t_start = time.time()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    fmu_dir = Path(fmu_dir)
+    for name in ("DCMotor", "UnderactuatedFinger"):
+        for v in (2, 3):
+            fmu_path(fmu_dir, name, v)      # a clear error if not built
+    designs = make_designs()
+    for key, d in designs.items():
+        d.save(out / f"design_{key}.json")
+    fmus = build_controller_fmus(designs, out / "fmu")
+    fingers = {size: fc.Linearizer(linkage.build(scale=s)) for size, (_, s) in SIZES.items()}
+    poles, worst = pole_analysis(designs, fingers)
+    margins = margin_table(designs, fingers)
+    cases, profiles = run_cases(out, fmu_dir, fmus)
+    conv, conv_extra = monolithic_comparison(fmu_dir, designs, fmus)
+    _write_tables(out, conv, margins)
+    _figures(out, cases, designs, fingers, conv)
+    metrics_cases = {k: m for k, (_, m) in cases.items()}
     metrics = {
         "study": "prosthetic_velocity_control",
         "profile": {"v_approach_mm_s": V_APPROACH * 1e3, "v_contact_mm_s": V_CONTACT * 1e3, "t_ramp_s": T_RAMP,
                     "t_transition_s": T_TRANSITION, "t_contact_planned_s": T_CONTACT,
                     "alpha_start_rad": ALPHA_START, "alpha_contact_rad": ALPHA_CONTACT,
                     "settling_band": SETTLING_BAND, "per_size": profiles},
-        "time_varying_check": tv,
+        "time_varying_check": {_case_key(d, "paper"): time_varying_check(fmu_dir, fmus, cases, profiles, d)
+                               for d in DESIGNS},
         "claims": CLAIMS, "claims_basis": "design requirements of this project (not from the papers)",
         "all_claims_hold": all(c["ok"] for m in metrics_cases.values() for c in m["claims"].values()),
-        "closed_loop_poles_max_abs": worst,
-        "closed_loop_poles": poles,
-        "stability_margins": margins,
-        "rms_tracking_error_mm_s": {k: m["rms_tracking_error_mm_s"] for k, m in metrics_cases.items()},
-        # the same in SI (m/s), under the key every control study carries
-        "rms_tracking_error": {k: {ph: v * 1e-3 for ph, v in m["rms_tracking_error_mm_s"].items()}
-                               for k, m in metrics_cases.items()},
-        "peak_command_V": {k: m["peak_command_V"] for k, m in metrics_cases.items()},
-        "peak_command": {k: m["peak_command_V"] for k, m in metrics_cases.items()},
+        "closed_loop_poles_max_abs": worst, "closed_loop_poles": poles, "stability_margins": margins,
+        **_tracking_summary(metrics_cases),
         "cases": metrics_cases,
-        "cosim_vs_monolithic": conv,
-        "cosim_without_hold_vs_monolithic": conv_extra,
-        "fmi3_vs_fmi2_scheduled_paper": fmi3_diff,
-        "python_controller_replay_max_abs_V": replay,
-        "tip_speed_gain_mm_rad": {size: {"start": presets.tip_speed_gain(ALPHA_START, fingers[size]) * 1e3,
-                                         "contact": presets.tip_speed_gain(ALPHA_CONTACT, fingers[size]) * 1e3,
-                                         "fixed_design_point": presets.tip_speed_gain(ALPHA_FIXED, fingers[size]) * 1e3}
-                                  for size in SIZES},
+        "cosim_vs_monolithic": conv, "cosim_without_hold_vs_monolithic": conv_extra,
+        "fmi3_vs_fmi2_scheduled_paper": fmi3_check(fmu_dir, fmus, cases, profiles),
+        "python_controller_replay_max_abs_V": python_replay(designs, cases),
+        "tip_speed_gain_mm_rad": _tip_speed_gains(fingers),
     }
     metrics["runtime_s"] = time.time() - t_start
-    return StudyResult(metrics, _report(metrics, designs))
+    return StudyResult(metrics, _report(metrics))
+
+
+def _tracking_summary(cases):
+    """The RMS errors (mm/s and, under the key every control study carries, m/s) and peak commands per case."""
+    return {"rms_tracking_error_mm_s": {k: m["rms_tracking_error_mm_s"] for k, m in cases.items()},
+            "rms_tracking_error": {k: {ph: v * 1e-3 for ph, v in m["rms_tracking_error_mm_s"].items()}
+                                   for k, m in cases.items()},
+            "peak_command_V": {k: m["peak_command_V"] for k, m in cases.items()},
+            "peak_command": {k: m["peak_command_V"] for k, m in cases.items()}}
+
+
+def _tip_speed_gains(fingers):
+    """|J3| (mm/rad) of every finger size at the stroke's start, its contact end and the fixed design point."""
+    return {size: {"start": presets.tip_speed_gain(ALPHA_START, fingers[size]) * 1e3,
+                   "contact": presets.tip_speed_gain(ALPHA_CONTACT, fingers[size]) * 1e3,
+                   "fixed_design_point": presets.tip_speed_gain(ALPHA_FIXED, fingers[size]) * 1e3}
+            for size in SIZES}
+
+
+# ------------------------------------------------------------------ figures
+COLORS = {"paper": "C0", "M50": "C1", "F50": "C2"}
+STYLES = {"fixed": "--", "scheduled": "-"}
+
+
+def _pyplot():
+    # deferred: matplotlib is a heavy import, needed only when the figures are drawn
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _save(plt, fig, path):
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _figures(out, cases, designs, fingers, conv):
+    plt = _pyplot()
+    _figure_time_responses(plt, out, cases)
+    _figure_tracking_error(plt, out, cases)
+    _figure_bode(plt, out, designs, fingers)
+    _figure_steps(plt, out, designs, fingers)
+    _figure_tip_speed_gain(plt, out, designs, fingers)
+    _figure_convergence(plt, out, conv)
+
+
+def _figure_time_responses(plt, out, cases):
+    """V3, voltage and crank angle of every case."""
+    fig, ax = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
+    for key, (cols, _) in cases.items():
+        design, size = key.split("_")
+        t = cols["time_s"]
+        lab = f"{design}, {SIZES[size][0]}"
+        ax[0].plot(t, cols["V3_m_s"] * 1e3, STYLES[design], color=COLORS[size], lw=1, label=lab)
+        ax[1].plot(t, cols["command_V"], STYLES[design], color=COLORS[size], lw=1)
+        ax[2].plot(t, cols["alpha_rad"], STYLES[design], color=COLORS[size], lw=1)
+        if design == "scheduled":
+            ax[0].plot(t, cols["reference_m_s"] * 1e3, ":", color="k", lw=0.8)
+    ax[0].set_ylabel("tip speed V3 (mm/s)")
+    ax[0].legend(fontsize=7, loc="upper right")
+    ax[0].set_title("Grasp profile (dotted: references), fixed (dashed) vs scheduled (solid)")
+    ax[1].set_ylabel("motor voltage (V)")
+    ax[2].set_ylabel("crank angle alpha (rad)")
+    ax[2].axhline(ALPHA_CONTACT, color="k", lw=0.5)
+    ax[2].set_xlabel("time (s)")
+    _save(plt, fig, out / "fig_time_responses.png")
+
+
+def _figure_tracking_error(plt, out, cases):
+    """Tracking errors and the transition to the contact speed."""
+    fig, ax = plt.subplots(2, 1, figsize=(8, 6.5))
+    for key, (cols, m) in cases.items():
+        design, size = key.split("_")
+        t = cols["time_s"]
+        e = (cols["reference_m_s"] - cols["V3_m_s"]) * 1e3
+        ax[0].plot(t, e, STYLES[design], color=COLORS[size], lw=1, label=f"{design}, {SIZES[size][0]}")
+        sel = t >= m["t1_s"] - 0.05
+        ax[1].plot(t[sel] - m["t1_s"], cols["V3_m_s"][sel] * 1e3, STYLES[design], color=COLORS[size], lw=1)
+    ax[0].set_ylabel("tracking error r - V3 (mm/s)")
+    ax[0].set_xlabel("time (s)")
+    ax[0].legend(fontsize=7)
+    ax[1].axhspan(V_CONTACT * 1e3 * (1 - SETTLING_BAND), V_CONTACT * 1e3 * (1 + SETTLING_BAND), color="0.85")
+    ax[1].set_ylabel("V3 (mm/s)")
+    ax[1].set_xlabel("time after the start of the transition t1 (s)")
+    ax[1].set_title("Transition to the contact speed (grey: 2 % band) until the contact instant")
+    _save(plt, fig, out / "fig_tracking_error.png")
+
+
+def _figure_bode(plt, out, designs, fingers):
+    """Bode of the loop gains at the stroke ends, nominal finger."""
+    w = np.logspace(0, math.log10(math.pi / TS), 400)
+    fig, ax = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
+    for a, col in ((ALPHA_CONTACT, "C3"), (ALPHA_START, "C0")):
+        for design in DESIGNS:
+            d = _design_for(designs, design, "paper")
+            resp = d.frequency_response(w, presets.prosthetic_plant(a, finger=fingers["paper"]), a, loop="open")
+            mag, ph = np.abs(resp.complex).ravel(), np.unwrap(np.angle(resp.complex).ravel())
+            ax[0].semilogx(w, 20 * np.log10(mag), STYLES[design], color=col, label=f"{design}, alpha = {a:.3f} rad")
+            ax[1].semilogx(w, np.degrees(ph), STYLES[design], color=col)
+    ax[0].axhline(0, color="k", lw=0.5)
+    ax[1].axhline(-180, color="k", lw=0.5)
+    ax[0].set_ylabel("|L| (dB)")
+    ax[1].set_ylabel("phase (deg)")
+    ax[1].set_xlabel("frequency (rad/s)")
+    ax[0].set_title("Loop gain at the plant input, paper-size finger, stroke ends")
+    ax[0].legend(fontsize=8)
+    _save(plt, fig, out / "fig_bode_loop_gains.png")
+
+
+def _figure_steps(plt, out, designs, fingers):
+    """Linear step responses at the stroke ends."""
+    T = np.arange(0, 0.2 + TS / 2, TS)
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.8), sharey=True)
+    for i, size in enumerate(("M50", "F50")):
+        for a, col in ((ALPHA_CONTACT, "C3"), (ALPHA_START, "C0")):
+            for design in DESIGNS:
+                d = _design_for(designs, design, size)
+                res = d.simulate(T, np.ones_like(T), presets.prosthetic_plant(a, finger=fingers[size]),
+                                 schedule=a if d.scheduled else None)
+                ax[i].plot(T, res.outputs[0], STYLES[design], color=col, label=f"{design}, alpha = {a:.3f}")
+        ax[i].set_title(f"unit step of the reference, {SIZES[size][0]}", fontsize=9)
+        ax[i].set_xlabel("time (s)")
+    ax[0].set_ylabel("V3 / reference")
+    ax[0].legend(fontsize=7)
+    _save(plt, fig, out / "fig_step_responses.png")
+
+
+def _figure_tip_speed_gain(plt, out, designs, fingers):
+    """The tip-speed gain along the stroke."""
+    fig, ax = plt.subplots(figsize=(6.4, 4))
+    a = np.linspace(ALPHA_CONTACT, ALPHA_START, 60)
+    for size, (lab, _) in SIZES.items():
+        ax.plot(a, [presets.tip_speed_gain(x, fingers[size]) * 1e3 for x in a], color=COLORS[size], label=lab)
+    ax.axvline(ALPHA_FIXED, color="k", ls="--", lw=0.8, label="fixed design point")
+    for v in designs["scheduled_paper"].values:
+        ax.axvline(v, color="0.7", lw=0.5)
+    ax.set_xlabel("crank angle alpha (rad)")
+    ax.set_ylabel("|J3| (mm/rad)")
+    ax.set_title("Tip-speed gain (grey: scheduling points)")
+    ax.legend(fontsize=8)
+    _save(plt, fig, out / "fig_tip_speed_gain.png")
+
+
+def _figure_convergence(plt, out, conv):
+    """Co-simulation against the monolithic simulation."""
+    fig, ax = plt.subplots(figsize=(6.4, 4))
+    for name, rows in conv.items():
+        h = np.array([r["h"] for r in rows]) * 1e3
+        ax.loglog(h, [r["alpha"] for r in rows], "o-", label=f"{name}: max |d alpha| (rad)")
+        ax.loglog(h, [r["V3"] for r in rows], "s--", label=f"{name}: max |d V3| (m/s)")
+    ax.loglog(h, rows[0]["alpha"] * h / h[0], "k:", lw=0.8, label="first order")
+    ax.set_xlabel("communication step h (ms), controller at 1 ms")
+    ax.set_ylabel("co-simulation - monolithic")
+    ax.legend(fontsize=7)
+    _save(plt, fig, out / "fig_cosim_convergence.png")
 
 
 # ------------------------------------------------------------------ report
-def _report(M, designs):
-    g = M["tip_speed_gain_mm_rad"]
+def _report(M):
+    return "\n".join(_report_intro(M) + _report_designs(M) + _report_time_varying(M) + _report_cases(M)
+                     + _report_comparison(M) + _report_monolithic(M) + _report_files(M))
+
+
+def _report_intro(M):
+    """The title and the grasp profile."""
     P = M["profile"]
     L = ["# Study prosthetic_velocity_control", "",
          "Fingertip-speed control of the prosthetic finger (issue 5): the DCMotor FMU drives the "
@@ -701,8 +698,14 @@ def _report(M, designs):
          "speed = V3 at the contact instant (interpolated) and mean V3 over the contact phase; overshoot of "
          "the ramp-up (% of 40 mm/s) and undershoot of the transition (% of the 25 mm/s change); settling "
          f"time into the {100 * SETTLING_BAND:.0f} % band of the new speed, measured from the start of each "
-         "reference change (so it includes the 0.1 s of the ramp itself); peak |voltage|.", "",
-         "## Designs", "",
+         "reference change (so it includes the 0.1 s of the ramp itself); peak |voltage|.", ""]
+    return L
+
+
+def _report_designs(M):
+    """The designs, the tip-speed gains and the frozen-pose stability."""
+    g = M["tip_speed_gain_mm_rad"]
+    L = ["## Designs", "",
          f"- **fixed**: LQR (Bryson weights of `prosthetic_lqr_weights`) at mid-stroke alpha = {ALPHA_FIXED:.4f} "
          "rad for the nominal 80 mm finger: the shipped default VelocityController, used unchanged on every "
          "finger size.",
@@ -734,14 +737,19 @@ def _report(M, designs):
         grid = max(r for k, v in e.items() if k.startswith("grid_") for _, r in v)
         mid = max((r for _, r in e.get("midpoints", [])), default=float("nan"))
         L.append(f"| {key} | {max(r for _, r in e['points']):.6f} | {mid:.6f} | {grid:.6f} |")
-    L += ["", "### Time-varying check (nonlinear co-simulation)", "",
-          "The same loops (paper-size finger) are run again with small voltage pulses added to the motor "
-          f"voltage, {PULSE_AMPLITUDE_V:g} V for {PULSE_WIDTH_S * 1e3:g} ms at {PULSES} points of the stroke; "
-          "the difference of the tip speed to the nominal run is each pulse's response. Requirement (the "
-          "project's own): what is left of each response at the end of its window (the last 10 %) is at most "
-          f"{100 * DECAY_REQUIREMENT:g} % of its peak.", "",
-          "| case | pulse at (s) | alpha (rad) | peak of abs(d V3) (mm/s) | residual (mm/s) | residual / peak |",
-          "|---|---|---|---|---|---|"]
+    return L
+
+
+def _report_time_varying(M):
+    """The time-varying check and the stability margins."""
+    L = ["", "### Time-varying check (nonlinear co-simulation)", "",
+         "The same loops (paper-size finger) are run again with small voltage pulses added to the motor "
+         f"voltage, {PULSE_AMPLITUDE_V:g} V for {PULSE_WIDTH_S * 1e3:g} ms at {PULSES} points of the stroke; "
+         "the difference of the tip speed to the nominal run is each pulse's response. Requirement (the "
+         "project's own): what is left of each response at the end of its window (the last 10 %) is at most "
+         f"{100 * DECAY_REQUIREMENT:g} % of its peak.", "",
+         "| case | pulse at (s) | alpha (rad) | peak of abs(d V3) (mm/s) | residual (mm/s) | residual / peak |",
+         "|---|---|---|---|---|---|"]
     for key, v in M["time_varying_check"].items():
         for r, a in zip(v["pulses"], v["alpha_at_pulse_rad"]):
             L.append(f"| {key} | {r['time_s']:.3f} | {a:.3f} | {1e3 * r['peak']:.3f} | {1e3 * r['residual']:.2e} | "
@@ -758,11 +766,16 @@ def _report(M, designs):
         L.append(f"| {SIZES[r['size']][0]} | {r['design']} | {r['alpha']:.3f} | {r['tip_speed_gain_mm_rad']:.2f} | "
                  f"{r['gain_margin_dB']:.2f} | {r['phase_margin_deg']:.2f} | {r['crossover_rad_s']:.1f} | "
                  f"{r['ramp_lag_ms']:.2f} |")
-    L += ["", "## Cases (nonlinear co-simulation, h = Ts = 1 ms)", "",
-          "| case | contact at (s) | RMS error approach (mm/s) | RMS error contact (mm/s) | contact speed (mm/s) | "
-          "contact-phase mean (mm/s) | overshoot ramp / transition (%) | settling ramp / transition (s) | "
-          "peak voltage (V) | max |error| approach / contact (mm/s) | position lag at contact (mm) |",
-          "|---|---|---|---|---|---|---|---|---|---|---|"]
+    return L
+
+
+def _report_cases(M):
+    """The cases and the project's requirements."""
+    L = ["", "## Cases (nonlinear co-simulation, h = Ts = 1 ms)", "",
+         "| case | contact at (s) | RMS error approach (mm/s) | RMS error contact (mm/s) | contact speed (mm/s) | "
+         "contact-phase mean (mm/s) | overshoot ramp / transition (%) | settling ramp / transition (s) | "
+         "peak voltage (V) | max |error| approach / contact (mm/s) | position lag at contact (mm) |",
+         "|---|---|---|---|---|---|---|---|---|---|---|"]
     for key, m in M["cases"].items():
         r = m["rms_tracking_error_mm_s"]
         L.append(f"| {key} | {m['t_contact_s']:.3f} (plan {m['t_planned_contact_s']:.3f}) | {r['approach']:.4f} | "
@@ -786,54 +799,64 @@ def _report(M, designs):
         worst_v = max(m["claims"][k]["value"] for m in M["cases"].values())
         L.append(f"| {names[k].format(b).replace('|', chr(92) + '|')} | {b:g} | {worst_v:.4g} | "
                  f"{'yes' if all(m['claims'][k]['ok'] for m in M['cases'].values()) else 'NO'} |")
-    # comparison
+    return L
+
+
+def _report_comparison(M):
+    """What the comparison of the designs shows."""
+    g = M["tip_speed_gain_mm_rad"]
     c = M["cases"]
 
     def ratio(q, sub):
         return [c[f"fixed_{s}"][q][sub] / c[f"scheduled_{s}"][q][sub] for s in SIZES]
     app = ratio("rms_tracking_error_mm_s", "approach")
     con = ratio("rms_tracking_error_mm_s", "contact")
-    L += ["", "## What the comparison shows", "",
-          f"- The gain scheduling buys little here. The tip-speed gain |J3| changes only from "
-          f"{g['paper']['start']:.1f} to {g['paper']['contact']:.1f} mm/rad along the stroke (-16 %), and the "
-          f"finger sizes move it by +-3.75 %; the LQR loop with integral action has wide margins "
-          f"(see the table) and hardly notices a +-13 % plant-gain error: its crossover frequency moves "
-          f"in proportion, its phase margin by a few degrees.",
-          f"- Tracking: the fixed/scheduled ratio of the approach-phase RMS error is "
-          + ", ".join(f"{x:.3f}" for x in app) + " (paper, M50, F50), of the contact-phase RMS error "
-          + ", ".join(f"{x:.3f}" for x in con) + " (paper, M50, F50): within +-11 %, in both directions. "
-          "The RMS errors are dominated by the loop's lag behind the two 0.1 s speed ramps (integral action "
-          "without reference feedforward: a speed error of the ramp slope times the ramp lag of "
-          f"{min(r['ramp_lag_ms'] for r in M['stability_margins']):.0f}-"
-          f"{max(r['ramp_lag_ms'] for r in M['stability_margins']):.0f} ms of the table above; peak "
-          f"slope 0.6 m/s^2 on the ramp-up): the largest error is "
-          f"{max(m['max_abs_error_mm_s']['approach'] for m in c.values()):.1f} mm/s during the ramp-up and "
-          f"{max(m['max_abs_error_mm_s']['contact'] for m in c.values()):.1f} mm/s at the start of the contact "
-          "phase, both designs alike; once the transients have settled the error stays below "
-          f"{max(m['max_abs_error_steady_mm_s'] for m in c.values()):.4f} mm/s from {STEADY_AFTER} s after the start "
-          "of each change on (the slow change of |J3| along the stroke, "
-          "which the integrator absorbs). Scheduling's real effect is on the contact speed: "
-          f"{max(abs(c[f'scheduled_{s}']['contact_speed_mm_s'] - 15) for s in SIZES):.4f} mm/s off "
-          f"15 mm/s with scheduling, {max(abs(c[f'fixed_{s}']['contact_speed_mm_s'] - 15) for s in SIZES):.4f} "
-          "mm/s without -- both far below anything a grasp would notice.",
-          "- Contact speed: every case reaches the contact instant at 15 mm/s within "
-          f"{max(abs(m['contact_speed_mm_s'] - 15) for m in c.values()):.4f} mm/s; the peak voltage is "
-          f"{max(m['peak_command_V'] for m in c.values()):.3f} V, a tenth of the 6 V supply, so the "
-          "saturation and anti-windup never act in these runs.",
-          "- Where scheduling would matter: a linkage whose |J3| varies by a factor of several along its "
-          "stroke, or a faster (higher-gain) loop with less margin; for this linkage a single mid-stroke "
-          "design is adequate.", "",
-          "## Co-simulation against a monolithic simulation", "",
-          "The same loop as one model: the DCMotor, sign, UnderactuatedFinger and controller definitions "
-          "the FMUs are generated from, composed by `fingersim.compose` with a sample-and-hold between "
-          "the controller and the motor (`fingersim.loops.prosthetic_loop`), integrated by CVODES (rtol "
-          "1e-12, the linkage's position solved by Newton inside each step), against the co-simulation at "
-          "communication steps h = Ts/m (the controller FMU samples at Ts = 1 ms; a zero-order-hold block "
-          "keeps its command over each sample period). Short profile: ramp, approach, transition at "
-          f"{CONVERGENCE_T1} s, run to {CONVERGENCE_STOP} s, paper-size finger. Largest differences at the "
-          "sample instants:", "",
-          "| design | h (ms) | max |d alpha| (rad) | order | max |d V3| (m/s) | order | max |d command| (V) |",
-          "|---|---|---|---|---|---|---|"]
+    L = ["", "## What the comparison shows", "",
+         f"- The gain scheduling buys little here. The tip-speed gain |J3| changes only from "
+         f"{g['paper']['start']:.1f} to {g['paper']['contact']:.1f} mm/rad along the stroke (-16 %), and the "
+         f"finger sizes move it by +-3.75 %; the LQR loop with integral action has wide margins "
+         f"(see the table) and hardly notices a +-13 % plant-gain error: its crossover frequency moves "
+         f"in proportion, its phase margin by a few degrees.",
+         f"- Tracking: the fixed/scheduled ratio of the approach-phase RMS error is "
+         + ", ".join(f"{x:.3f}" for x in app) + " (paper, M50, F50), of the contact-phase RMS error "
+         + ", ".join(f"{x:.3f}" for x in con) + " (paper, M50, F50): within +-11 %, in both directions. "
+         "The RMS errors are dominated by the loop's lag behind the two 0.1 s speed ramps (integral action "
+         "without reference feedforward: a speed error of the ramp slope times the ramp lag of "
+         f"{min(r['ramp_lag_ms'] for r in M['stability_margins']):.0f}-"
+         f"{max(r['ramp_lag_ms'] for r in M['stability_margins']):.0f} ms of the table above; peak "
+         f"slope 0.6 m/s^2 on the ramp-up): the largest error is "
+         f"{max(m['max_abs_error_mm_s']['approach'] for m in c.values()):.1f} mm/s during the ramp-up and "
+         f"{max(m['max_abs_error_mm_s']['contact'] for m in c.values()):.1f} mm/s at the start of the contact "
+         "phase, both designs alike; once the transients have settled the error stays below "
+         f"{max(m['max_abs_error_steady_mm_s'] for m in c.values()):.4f} mm/s from {STEADY_AFTER} s after the start "
+         "of each change on (the slow change of |J3| along the stroke, "
+         "which the integrator absorbs). Scheduling's real effect is on the contact speed: "
+         f"{max(abs(c[f'scheduled_{s}']['contact_speed_mm_s'] - 15) for s in SIZES):.4f} mm/s off "
+         f"15 mm/s with scheduling, {max(abs(c[f'fixed_{s}']['contact_speed_mm_s'] - 15) for s in SIZES):.4f} "
+         "mm/s without -- both far below anything a grasp would notice.",
+         "- Contact speed: every case reaches the contact instant at 15 mm/s within "
+         f"{max(abs(m['contact_speed_mm_s'] - 15) for m in c.values()):.4f} mm/s; the peak voltage is "
+         f"{max(m['peak_command_V'] for m in c.values()):.3f} V, a tenth of the 6 V supply, so the "
+         "saturation and anti-windup never act in these runs.",
+         "- Where scheduling would matter: a linkage whose |J3| varies by a factor of several along its "
+         "stroke, or a faster (higher-gain) loop with less margin; for this linkage a single mid-stroke "
+         "design is adequate.", ""]
+    return L
+
+
+def _report_monolithic(M):
+    """Co-simulation against the monolithic simulation, further checks."""
+    L = ["## Co-simulation against a monolithic simulation", "",
+         "The same loop as one model: the DCMotor, sign, UnderactuatedFinger and controller definitions "
+         "the FMUs are generated from, composed by `fingersim.compose` with a sample-and-hold between "
+         "the controller and the motor (`fingersim.loops.prosthetic_loop`), integrated by CVODES (rtol "
+         "1e-12, the linkage's position solved by Newton inside each step), against the co-simulation at "
+         "communication steps h = Ts/m (the controller FMU samples at Ts = 1 ms; a zero-order-hold block "
+         "keeps its command over each sample period). Short profile: ramp, approach, transition at "
+         f"{CONVERGENCE_T1} s, run to {CONVERGENCE_STOP} s, paper-size finger. Largest differences at the "
+         "sample instants:", "",
+         "| design | h (ms) | max |d alpha| (rad) | order | max |d V3| (m/s) | order | max |d command| (V) |",
+         "|---|---|---|---|---|---|---|"]
     for dkey, rows in M["cosim_vs_monolithic"].items():
         for r in rows:
             L.append(f"| {dkey} | {r['h'] * 1e3:.4g} | {r['alpha']:.3e} | {r.get('order_alpha', float('nan')):.2f} | "
@@ -849,15 +872,20 @@ def _report(M, designs):
           f"commands to {max(M['python_controller_replay_max_abs_V'].values()):.1e} V in every case; the same "
           "scheduled paper-size case with the FMI 3 builds of all three FMUs differs from FMI 2 by "
           f"{M['fmi3_vs_fmi2_scheduled_paper']['V3_m_s']:.1e} m/s in V3 and "
-          f"{M['fmi3_vs_fmi2_scheduled_paper']['command_V']:.1e} V in the command.", "",
-          "## Files", "",
-          "- `case_<design>_<size>.csv`: time, reference, V3, command, alpha, crank rate, current, tip position "
-          "(SI) at 1 ms up to the contact instant",
-          "- `cosim_vs_monolithic.csv`, `stability_margins.csv` (size 0/1/2 = paper/M50/F50, design 0/1 = "
-          "fixed/scheduled)",
-          "- `design_<key>.json`: the designs; `fmu/fmi{2,3}/VelocityController*.fmu`: the controller FMUs",
-          "- `fig_time_responses.png` (V3, voltage, alpha of all cases), `fig_tracking_error.png`, "
-          "`fig_bode_loop_gains.png`, `fig_step_responses.png`, `fig_tip_speed_gain.png`, "
-          "`fig_cosim_convergence.png`", "",
-          f"Runtime: {M['runtime_s']:.1f} s.", ""]
-    return "\n".join(L)
+          f"{M['fmi3_vs_fmi2_scheduled_paper']['command_V']:.1e} V in the command.", ""]
+    return L
+
+
+def _report_files(M):
+    """The files and the runtime."""
+    L = ["## Files", "",
+         "- `case_<design>_<size>.csv`: time, reference, V3, command, alpha, crank rate, current, tip position "
+         "(SI) at 1 ms up to the contact instant",
+         "- `cosim_vs_monolithic.csv`, `stability_margins.csv` (size 0/1/2 = paper/M50/F50, design 0/1 = "
+         "fixed/scheduled)",
+         "- `design_<key>.json`: the designs; `fmu/fmi{2,3}/VelocityController*.fmu`: the controller FMUs",
+         "- `fig_time_responses.png` (V3, voltage, alpha of all cases), `fig_tracking_error.png`, "
+         "`fig_bode_loop_gains.png`, `fig_step_responses.png`, `fig_tip_speed_gain.png`, "
+         "`fig_cosim_convergence.png`", "",
+         f"Runtime: {M['runtime_s']:.1f} s.", ""]
+    return L

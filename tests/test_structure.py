@@ -287,7 +287,7 @@ def _not_yet_thin(name):
     # group b
     "exoskeleton_velocity_control",
     "population_sweep",
-    _not_yet_thin("prosthetic_velocity_control"),
+    "prosthetic_velocity_control",
 ])
 def test_studies_are_thin(study):
     """Every function of a study is at most STUDY_FUNCTION_LINES long (library logic lives in

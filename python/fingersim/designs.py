@@ -13,14 +13,15 @@ import numpy as np
 
 from .control.linearize import Linearizer, _names, trim
 from .control.synthesis import design_lqr, design_place, gain_schedule
-from .control.design import Schedule, _jsonable
+from .control.design import Schedule, _jsonable, closed_loop
 from .control.exceptions import LinearizationError
 from .models import dcmotor, finger_dynamics, linkage
 
 __all__ = ["prosthetic_plant", "tip_speed_gain", "prosthetic_lqr_weights", "exoskeleton_lqr_weights",
            "prosthetic_design", "exoskeleton_plant", "exoskeleton_design", "PROSTHETIC_TS",
            "PROSTHETIC_VOLTAGE_LIMIT", "EXOSKELETON_TS", "EXOSKELETON_TORQUE_LIMIT", "PROSTHETIC_OBSERVER",
-           "EXOSKELETON_OBSERVER", "EXOSKELETON_POSES"]
+           "EXOSKELETON_OBSERVER", "EXOSKELETON_POSES", "tip_path_length", "prosthetic_pole_radii",
+           "prosthetic_margins"]
 
 
 #: sample period of the prosthetic finger's velocity loop, s (1 kHz)
@@ -249,3 +250,79 @@ def exoskeleton_design(method="lqr", pose="extended", Ts=EXOSKELETON_TS, weights
         des.settings["weights"] = {"poles_s": _jsonable(np.asarray(poles_s, dtype=complex))}
     return des
 
+
+# ------------------------------------------------------------------ analysis of the prosthetic loop
+def tip_path_length(alpha_from, alpha_to, finger=None, n=401) -> float:
+    """Length of the fingertip's path (m) between two crank angles: the integral of ``|J3| d alpha``.
+
+    Parameters
+    ----------
+    alpha_from, alpha_to : float
+        Crank angles (rad), ``alpha_from < alpha_to``.
+    finger : Model or Linearizer, optional
+        The linkage (default :func:`fingersim.models.linkage.build`).
+    n : int
+        Odd number of points of Simpson's rule.
+
+    Returns
+    -------
+    float
+    """
+    lin = finger if isinstance(finger, Linearizer) else Linearizer(finger or linkage.build())
+    a = np.linspace(alpha_from, alpha_to, n)
+    j = np.array([tip_speed_gain(x, lin) for x in a])
+    w = np.ones(n)
+    w[1:-1:2], w[2:-1:2] = 4.0, 2.0
+    return float((a[1] - a[0]) / 3.0 * np.sum(w * j))
+
+
+def prosthetic_pole_radii(design, alphas, finger=None) -> list:
+    """Largest closed-loop pole radius of a design on the prosthetic plant frozen at each crank angle.
+
+    Parameters
+    ----------
+    design : VelocityDesign
+        Scheduled designs are evaluated at each angle.
+    alphas : sequence of float
+        Crank angles (rad).
+    finger : Model or Linearizer, optional
+        The linkage (default the paper's).
+
+    Returns
+    -------
+    list of [float, float]
+        ``[alpha, max |pole|]`` per angle.
+    """
+    radii = []
+    for a in alphas:
+        sys = closed_loop(design, prosthetic_plant(a, finger=finger), schedule=a if design.scheduled else None)
+        radii.append([float(a), float(np.max(np.abs(sys.poles())))])
+    return radii
+
+
+def prosthetic_margins(design, alpha, finger=None, horizon=0.5) -> dict:
+    """Stability margins and ramp lag of a design on the prosthetic plant frozen at one crank angle.
+
+    Parameters
+    ----------
+    design : VelocityDesign
+    alpha : float
+        Crank angle (rad).
+    finger : Model or Linearizer, optional
+        The linkage (default the paper's).
+    horizon : float
+        Length of the unit step response summed for the ramp lag (s).
+
+    Returns
+    -------
+    dict
+        ``tip_speed_gain_mm_rad``, the margins of :meth:`VelocityDesign.margins`
+        and ``ramp_lag_ms``: the area between 1 and the unit step response,
+        i.e. the speed error per unit slope of a reference ramp (the loop's lag behind a ramp).
+    """
+    mg = design.margins(prosthetic_plant(alpha, finger=finger), alpha)
+    T = np.arange(0, horizon + design.Ts / 2, design.Ts)
+    step = design.simulate(T, np.ones_like(T), prosthetic_plant(alpha, finger=finger),
+                           schedule=alpha if design.scheduled else None).outputs[0]
+    return {"tip_speed_gain_mm_rad": tip_speed_gain(alpha, finger) * 1e3, **mg,
+            "ramp_lag_ms": float(design.Ts * np.sum(1.0 - step) * 1e3)}
