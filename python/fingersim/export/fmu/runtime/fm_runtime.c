@@ -117,6 +117,8 @@ struct fm_instance {
     unsigned char *warned;      /* nvars: a bound violation of this variable was reported */
     int *bounded, nbounded;     /* indices of the calculated variables with a bound (check_bounds) */
     double **value;             /* nvars: where the value of vars[i] is held (var_ptr, once) */
+    int vr_direct;              /* 1: vars[i].vr == i for every i (value references numbered as
+                                   generated): value reference r is held at *value[r] */
     struct fm_fmu_state *states;  /* FMU states of this instance not yet freed (a list) */
 
     char msg[768];              /* reason of the last evaluation failure */
@@ -377,8 +379,9 @@ static void base_args(const fm_instance *I, const double **args, const double *t
 
 static int all_finite(const double *v, int n) {
     int i;
-    for (i = 0; i < n; i++) if (!isfinite(v[i])) return 0;
-    return 1;
+    double acc = 0;   /* v * 0 is +-0 for finite v and NaN for infinite or NaN v: no branch per element */
+    for (i = 0; i < n; i++) acc += v[i] * 0.0;
+    return acc == 0;
 }
 
 /* One call of the Newton kernel: zout from zguess at parameters p. */
@@ -596,12 +599,11 @@ static int evaluate_at(fm_instance *I, double t, const double *x, double *z, dou
             snprintf(I->msg, sizeof I->msg, "the outputs could not be evaluated at t = %g", t);
             return 1;
         }
-        for (i = 0; i < m->ny; i++) {
-            if (!isfinite(y[i])) {
-                snprintf(I->msg, sizeof I->msg, "output %s = %g is not finite at t = %g",
-                         I->vy[i] ? I->vy[i]->name : "?", y[i], t);
-                return 1;
-            }
+        if (!all_finite(y, m->ny)) {
+            for (i = 0; i < m->ny && isfinite(y[i]); i++) continue;
+            snprintf(I->msg, sizeof I->msg, "output %s = %g is not finite at t = %g",
+                     I->vy[i] ? I->vy[i]->name : "?", y[i], t);
+            return 1;
         }
     }
     return 0;
@@ -865,6 +867,9 @@ fm_instance *fm_instantiate(int fmi, fm_type type, const char *func, const char 
             I->bounded[I->nbounded++] = i;
         I->value[i] = var_ptr(I, v);
     }
+    I->vr_direct = 1;
+    for (i = 0; i < m->nvars; i++)
+        if (m->vars[i].vr != (unsigned int)i) I->vr_direct = 0;
     set_start_values(I);
     return I;
 }
@@ -1125,8 +1130,14 @@ fm_status fm_get_real(fm_instance *I, const char *func, const unsigned int vr[],
     calls = fm_logging_calls(I);
     if (!calls) {   /* the common case: value references numbered as generated, no trace */
         const fm_model *m = I->m;
-        for (i = 0; i < n && vr[i] < (unsigned int)m->nvars && m->vars[vr[i]].vr == vr[i]; i++)
-            value[i] = *I->value[vr[i]];
+        if (I->vr_direct) {
+            const unsigned int nv = (unsigned int)m->nvars;
+            double *const *val = I->value;
+            for (i = 0; i < n && vr[i] < nv; i++) value[i] = *val[vr[i]];
+        } else {
+            for (i = 0; i < n && vr[i] < (unsigned int)m->nvars && m->vars[vr[i]].vr == vr[i]; i++)
+                value[i] = *I->value[vr[i]];
+        }
         if (i == n) return st;
     }
     for (i = 0; i < n; i++) {
