@@ -271,33 +271,16 @@ def _long_study_functions(path):
                   and n.end_lineno - n.lineno + 1 > STUDY_FUNCTION_LINES)
 
 
-def _not_yet_thin(name):
-    return pytest.param(name, marks=pytest.mark.xfail(strict=True, reason="issue 10: study not yet thin"))
+STUDIES = sorted(p.stem for p in STUDIES_DIR.glob("*.py") if p.stem != "__init__")
 
 
-@pytest.mark.parametrize("study", [
-    # group a
-    "finger_dynamics",
-    "hand_kinematics",
-    "linkage_kinematics",
-    # ---
-    "fmu_benchmark",
-    "prosthetic_grasp",
-    # ---
-    # group b
-    "exoskeleton_velocity_control",
-    "population_sweep",
-    "prosthetic_velocity_control",
-])
+def test_the_studies_are_found():
+    assert len(STUDIES) >= 8 and "prosthetic_grasp" in STUDIES
+
+
+@pytest.mark.parametrize("study", STUDIES)
 def test_studies_are_thin(study):
     """Every function of a study is at most STUDY_FUNCTION_LINES long (library logic lives in
     the library, reports are built from short sections)."""
-    assert (STUDIES_DIR / f"{study}.py").is_file()
     long = _long_study_functions(STUDIES_DIR / f"{study}.py")
     assert not long, f"studies/{study}.py: functions longer than {STUDY_FUNCTION_LINES} lines: {long}"
-
-
-def test_every_study_is_checked_for_thinness():
-    listed = {"finger_dynamics", "hand_kinematics", "linkage_kinematics", "fmu_benchmark", "prosthetic_grasp",
-              "exoskeleton_velocity_control", "population_sweep", "prosthetic_velocity_control"}
-    assert {p.stem for p in STUDIES_DIR.glob("*.py")} - {"__init__"} == listed
