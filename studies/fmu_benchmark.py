@@ -161,11 +161,17 @@ def _sweep_figure(out, bench):
     return "fig_sweep_cost.png"
 
 
+def _summary():
+    """The module docstring without its title: the report's opening paragraphs."""
+    text = __doc__.split(":", 1)[1].strip()
+    return text[0].upper() + text[1:]
+
+
 def main(out_dir, fmu_dir="fmu", rounds=3):
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows = {name: _model_row(name, builder, fmu_dir) for name, builder in MODELS.items()}
-    L = ["# Study fmu_benchmark", "", __doc__.split("\n", 1)[1].strip(), "", *_fmpy_lines(rows)]
+    L = ["# Study fmu_benchmark", "", _summary(), "", *_fmpy_lines(rows)]
     c_side, lines = side_by_side.run_all(Path(fmu_dir), rounds=rounds, python_steps=20)
     L += lines
     cpu = population.task_cpu_comparison(fmu_dir, repeats=3)
