@@ -106,11 +106,7 @@ def _timeseries_figure(plt, out, size, per, target):
         ax[i, 0].set_ylabel(lab)
     ax[0, 0].legend(fontsize=8)
     fig.suptitle(f"Grasp of the three objects, {SIZES[size][0]}")
-    fig.tight_layout()
-    name = f"grasp_timeseries_{size}.png"
-    fig.savefig(out / name, dpi=110)
-    plt.close(fig)
-    return name
+    return _save(plt, fig, out, f"grasp_timeseries_{size}.png")
 
 
 def _configuration_figure(plt, out, size, per):
@@ -141,8 +137,11 @@ def _configuration_figure(plt, out, size, per):
         ax[j].legend(fontsize=7, loc="lower left")
     ax[0].set_ylabel("y (mm)")
     fig.suptitle(f"Finger (crank A-1, link D-2, phalanx 1-2-3, fingertip pad) and object, {SIZES[size][0]}")
+    return _save(plt, fig, out, f"grasp_configuration_{size}.png")
+
+
+def _save(plt, fig, out, name):
     fig.tight_layout()
-    name = f"grasp_configuration_{size}.png"
     fig.savefig(out / name, dpi=110)
     plt.close(fig)
     return name

@@ -85,19 +85,18 @@ def prosthetic_loop(design: VelocityDesign, scale: float = 1.0, *, reference: Mo
     motor = dcmotor.build()
     sign = sources.gain(-1.0, "CrankSign", "rad/s", "crank rate = -motor speed")
     dac = sources.sample_delay(ctrl.sample_period, "CommandHold", "V", "held command")
+    held_zero = [(inst, v) for inst, m, keep in (("motor", motor, {"voltage"}), ("finger", finger, {"omega"}))
+                 for v in m.inputs if v.name not in keep]
     zero = sources.constant_source(
         "LoopZeroInputs", "The inputs of the loop held at zero",
-        [(f"{inst}_{v.name}", 0.0, v.unit, v.description, v.display_unit)
-         for inst, m, keep in (("motor", motor, {"voltage"}), ("finger", finger, {"omega"}))
-         for v in m.inputs if v.name not in keep])
+        [(f"{inst}_{v.name}", 0.0, v.unit, v.description, v.display_unit) for inst, v in held_zero])
     comps = [("ref", ref), ("ctrl", ctrl), ("dac", dac), ("motor", motor), ("sign", sign),
              ("finger", finger), ("zero", zero)]
     conn = {"ctrl.reference": "ref.r", "ctrl.measurement": "finger.V3", "dac.u": f"ctrl.{ctrl.outputs[0].name}",
             "motor.voltage": "dac.y", "sign.u": "motor.omega", "finger.omega": "sign.y"}
     if "schedule" in ins:
         conn["ctrl.schedule"] = "finger.alpha"
-    for inst, m, keep in (("motor", motor, {"voltage"}), ("finger", finger, {"omega"})):
-        conn.update({f"{inst}.{v.name}": f"zero.{inst}_{v.name}" for v in m.inputs if v.name not in keep})
+    conn.update({f"{inst}.{v.name}": f"zero.{inst}_{v.name}" for inst, v in held_zero})
     return compose(name, comps, conn, "Tip-speed loop of the prosthetic finger (monolithic reference)",
                    stop_time=1.0, interval=ctrl.sample_period)
 
